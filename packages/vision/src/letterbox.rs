@@ -1,0 +1,229 @@
+//! The ultralytics letterbox (`LetterBox(auto=False, center=True)`, padding 114, bilinear
+//! resize with OpenCV's half-pixel convention) into a CHW float tensor in [0, 1].
+//!
+//! Channel order is what the model saw in training: a 3-channel model gets R, G, B (ultralytics
+//! flips OpenCV's BGR for 3 channels only); a 4-channel model gets B, G, R, D, where D is the
+//! depth clipped beyond [`DEPTH_CLIP_M`] quantised to 8 bits exactly as the data set exporter
+//! writes the alpha channel (0 = no depth or beyond the clip).
+
+use crate::VisionError;
+
+/// Depth beyond this is cut from the RGB-D input (thesis §5.1, MaskRCNN-D).
+pub const DEPTH_CLIP_M: f32 = 0.30;
+const PAD: f32 = 114.0;
+
+/// How image pixels map into the square model input.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Letterbox {
+    pub size: u32,
+    pub scale: f64,
+    pub left: u32,
+    pub top: u32,
+    pub image_width: u32,
+    pub image_height: u32,
+}
+
+impl Letterbox {
+    pub fn new(image_width: u32, image_height: u32, size: u32) -> Letterbox {
+        let scale =
+            (size as f64 / image_height as f64).min(size as f64 / image_width as f64);
+        let new_w = ((image_width as f64 * scale).round() as u32).max(1);
+        let new_h = ((image_height as f64 * scale).round() as u32).max(1);
+        let dw = (size - new_w) as f64 / 2.0;
+        let dh = (size - new_h) as f64 / 2.0;
+        Letterbox {
+            size,
+            scale,
+            left: (dw - 0.1).round().max(0.0) as u32,
+            top: (dh - 0.1).round().max(0.0) as u32,
+            image_width,
+            image_height,
+        }
+    }
+
+    /// Resized content size inside the square.
+    pub fn content(&self) -> (u32, u32) {
+        (
+            ((self.image_width as f64 * self.scale).round() as u32).max(1),
+            ((self.image_height as f64 * self.scale).round() as u32).max(1),
+        )
+    }
+
+    /// Model-input coordinates of an image point.
+    pub fn to_input(&self, x: f64, y: f64) -> (f64, f64) {
+        (
+            x * self.scale + self.left as f64,
+            y * self.scale + self.top as f64,
+        )
+    }
+
+    /// Image coordinates of a model-input point.
+    pub fn to_image(&self, x: f64, y: f64) -> (f64, f64) {
+        (
+            (x - self.left as f64) / self.scale,
+            (y - self.top as f64) / self.scale,
+        )
+    }
+}
+
+/// The 8-bit depth channel of the RGB-D models, from depth in millimetres.
+pub fn depth_channel(depth_mm: u16) -> u8 {
+    let d = depth_mm as f32 / 1000.0;
+    if depth_mm > 0 && d <= DEPTH_CLIP_M {
+        (d / DEPTH_CLIP_M * 255.0).round() as u8
+    } else {
+        0
+    }
+}
+
+/// Input tensor (1 × C × S × S, row-major) for an rgb8 image and, for 4-channel models,
+/// aligned depth in millimetres.
+pub fn tensor(
+    rgb: &[u8],
+    depth_mm: Option<&[u16]>,
+    width: u32,
+    height: u32,
+    size: u32,
+    channels: usize,
+) -> Result<(Vec<f32>, Letterbox), VisionError> {
+    let pixels = width as usize * height as usize;
+    if rgb.len() != pixels * 3 || width == 0 || height == 0 {
+        return Err(VisionError::ImageSize {
+            width,
+            height,
+            channels: 3,
+            expected: pixels * 3,
+            got: rgb.len(),
+        });
+    }
+    if channels == 4 {
+        match depth_mm {
+            Some(d) if d.len() == pixels => {}
+            Some(d) => {
+                return Err(VisionError::ImageSize {
+                    width,
+                    height,
+                    channels: 1,
+                    expected: pixels,
+                    got: d.len(),
+                });
+            }
+            None => return Err(VisionError::Layout("a 4-channel model needs depth".into())),
+        }
+    } else if channels != 3 {
+        return Err(VisionError::Layout(format!(
+            "models with {channels} input channels are not supported (3: RGB, 4: RGB-D)"
+        )));
+    }
+    let lb = Letterbox::new(width, height, size);
+    let (cw, ch) = lb.content();
+    let s = size as usize;
+    let plane = s * s;
+    let mut out = vec![PAD / 255.0; plane * channels];
+    // Separable bilinear weights, OpenCV INTER_LINEAR: src = (dst + 0.5) / scale - 0.5.
+    let axis = |dst: u32, dst_len: u32, src_len: u32| -> (usize, usize, f32) {
+        let ratio = src_len as f64 / dst_len as f64;
+        let src = ((dst as f64 + 0.5) * ratio - 0.5).max(0.0);
+        let i0 = (src.floor() as usize).min(src_len as usize - 1);
+        let i1 = (i0 + 1).min(src_len as usize - 1);
+        (i0, i1, (src - i0 as f64) as f32)
+    };
+    let xs: Vec<_> = (0..cw).map(|x| axis(x, cw, width)).collect();
+    let depth8: Option<Vec<u8>> = depth_mm
+        .filter(|_| channels == 4)
+        .map(|d| d.iter().map(|&v| depth_channel(v)).collect());
+    for y in 0..ch {
+        let (y0, y1, fy) = axis(y, ch, height);
+        let row = (y + lb.top) as usize * s;
+        for (x, &(x0, x1, fx)) in xs.iter().enumerate() {
+            let at = row + x + lb.left as usize;
+            let sample = |c: &dyn Fn(usize) -> f32| -> f32 {
+                let a = c(y0 * width as usize + x0);
+                let b = c(y0 * width as usize + x1);
+                let cc = c(y1 * width as usize + x0);
+                let d = c(y1 * width as usize + x1);
+                let top = a + (b - a) * fx;
+                let bottom = cc + (d - cc) * fx;
+                // OpenCV rounds 8-bit results; the model was trained on those bytes.
+                (top + (bottom - top) * fy).round() / 255.0
+            };
+            let r = sample(&|i| rgb[i * 3] as f32);
+            let g = sample(&|i| rgb[i * 3 + 1] as f32);
+            let b = sample(&|i| rgb[i * 3 + 2] as f32);
+            if channels == 3 {
+                out[at] = r;
+                out[plane + at] = g;
+                out[2 * plane + at] = b;
+            } else {
+                let d8 = depth8.as_ref().expect("checked above");
+                out[at] = b;
+                out[plane + at] = g;
+                out[2 * plane + at] = r;
+                out[3 * plane + at] = sample(&|i| d8[i] as f32);
+            }
+        }
+    }
+    Ok((out, lb))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_vga_image_lands_in_the_middle_of_the_square() {
+        let lb = Letterbox::new(640, 480, 320);
+        assert_eq!((lb.scale, lb.left, lb.top), (0.5, 0, 40));
+        assert_eq!(lb.content(), (320, 240));
+        let (x, y) = lb.to_input(100.0, 200.0);
+        assert_eq!((x, y), (50.0, 140.0));
+        assert_eq!(lb.to_image(x, y), (100.0, 200.0));
+    }
+
+    #[test]
+    fn channels_are_rgb_for_three_and_bgrd_for_four() {
+        let (w, h) = (4, 4);
+        let rgb: Vec<u8> = (0..w * h).flat_map(|_| [200u8, 100, 50]).collect();
+        let depth = vec![150u16; (w * h) as usize];
+        let (t3, lb) = tensor(&rgb, None, w, h, 4, 3).unwrap();
+        assert_eq!(lb.top, 0);
+        assert_eq!(t3[0], 200.0 / 255.0);
+        assert_eq!(t3[16], 100.0 / 255.0);
+        assert_eq!(t3[32], 50.0 / 255.0);
+        let (t4, _) = tensor(&rgb, Some(&depth), w, h, 4, 4).unwrap();
+        assert_eq!(t4[0], 50.0 / 255.0);
+        assert_eq!(t4[32], 200.0 / 255.0);
+        assert_eq!(t4[48], depth_channel(150) as f32 / 255.0);
+        assert_eq!(depth_channel(150), 128);
+        assert_eq!(depth_channel(301), 0);
+        assert_eq!(depth_channel(0), 0);
+    }
+
+    #[test]
+    fn padding_is_114_and_wrong_sizes_are_errors() {
+        let rgb = vec![0u8; 8 * 4 * 3];
+        let (t, lb) = tensor(&rgb, None, 8, 4, 8, 3).unwrap();
+        assert_eq!(lb.top, 2);
+        assert_eq!(t[0], 114.0 / 255.0);
+        assert_eq!(t[2 * 8], 0.0);
+        assert!(tensor(&rgb[1..], None, 8, 4, 8, 3).is_err());
+        assert!(tensor(&rgb, None, 8, 4, 8, 4).is_err());
+        assert!(tensor(&rgb, Some(&[0u16; 3]), 8, 4, 8, 4).is_err());
+        assert!(tensor(&rgb, None, 8, 4, 8, 2).is_err());
+    }
+
+    #[test]
+    fn halving_averages_two_by_two_blocks() {
+        let (w, h) = (4, 2);
+        let rgb: Vec<u8> = [10u8, 30, 50, 70, 20, 40, 60, 80]
+            .iter()
+            .flat_map(|&v| [v, v, v])
+            .collect();
+        let (t, lb) = tensor(&rgb, None, w, h, 2, 3).unwrap();
+        assert_eq!(lb.scale, 0.5);
+        // Content is 2 x 1 at row 0 (top pad rounds to 0).
+        assert_eq!(lb.top, 0);
+        assert_eq!(t[0], 25.0 / 255.0);
+        assert_eq!(t[1], 65.0 / 255.0);
+    }
+}
