@@ -1,0 +1,176 @@
+//! Improvement 1: grid-based solution (thesis §4.6.5). One image, a fixed grid of
+//! displacements through the accuracy model in one batch, move to the best predicted.
+
+use serde::Deserialize;
+
+use crate::{AccuracyModel, OnStep, Result, Robot, ServoError, Step, finite, report};
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GbsConfig {
+    /// Half range of the grid along optical x (the thesis's Δx), metres.
+    pub half_x: f64,
+    /// Half range along optical y (the thesis's Δz), metres.
+    pub half_y: f64,
+    /// Grid points along x and y (thesis: 320 in all).
+    pub nx: usize,
+    pub ny: usize,
+}
+
+impl Default for GbsConfig {
+    fn default() -> Self {
+        // 16 × 20 = 320 displacements over ±3.2 cm × ±3.9 cm.
+        GbsConfig {
+            half_x: 0.032,
+            half_y: 0.039,
+            nx: 16,
+            ny: 20,
+        }
+    }
+}
+
+impl GbsConfig {
+    pub fn validate(&self) -> Result<()> {
+        finite("gbs.half_x", self.half_x, true)?;
+        finite("gbs.half_y", self.half_y, true)?;
+        if self.nx < 2 || self.ny < 2 || self.nx * self.ny > 100_000 {
+            return Err(ServoError::Config(format!(
+                "gbs grid {}x{} must have 2..=100000 points with at least 2 per axis",
+                self.nx, self.ny
+            )));
+        }
+        Ok(())
+    }
+
+    /// The grid, row-major over y then x, ends included.
+    pub fn grid(&self) -> Vec<[f64; 2]> {
+        let lin = |half: f64, n: usize, i: usize| -half + 2.0 * half * i as f64 / (n - 1) as f64;
+        (0..self.ny)
+            .flat_map(|j| {
+                (0..self.nx)
+                    .map(move |i| [lin(self.half_x, self.nx, i), lin(self.half_y, self.ny, j)])
+            })
+            .collect()
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct GbsOutcome {
+    /// The offset moved to (from the PBVS pose) and its predicted accuracy.
+    pub offset: [f64; 2],
+    pub predicted: f64,
+    /// The model's accuracy for every grid displacement, in [`GbsConfig::grid`] order.
+    pub grid: Vec<([f64; 2], f64)>,
+}
+
+/// From the PBVS pose (offset origin): observe, predict the grid, move to its best.
+pub fn gbs(
+    robot: &mut dyn Robot,
+    model: &mut dyn AccuracyModel,
+    config: &GbsConfig,
+    on_step: &mut OnStep<'_>,
+) -> Result<GbsOutcome> {
+    config.validate()?;
+    let view = robot.observe()?.view.ok_or_else(|| {
+        ServoError::Robot("GBS needs the view image and the observation has none".into())
+    })?;
+    let grid = config.grid();
+    let predictions = model.predict(&view, &grid)?;
+    if predictions.len() != grid.len() {
+        return Err(ServoError::Model(format!(
+            "{} predictions for {} displacements",
+            predictions.len(),
+            grid.len()
+        )));
+    }
+    let (best, predicted) = predictions
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.accuracy.is_finite())
+        .max_by(|a, b| a.1.accuracy.total_cmp(&b.1.accuracy))
+        .map(|(i, p)| (grid[i], p.accuracy))
+        .ok_or_else(|| ServoError::Model("every predicted accuracy is NaN".into()))?;
+    report(
+        on_step,
+        Step::Gbs {
+            offset: best,
+            predicted,
+        },
+    )?;
+    robot.offset(best)?;
+    Ok(GbsOutcome {
+        offset: best,
+        predicted,
+        grid: grid
+            .into_iter()
+            .zip(predictions.iter().map(|p| p.accuracy))
+            .collect(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::{FieldModel, PlaneRobot, go_on};
+
+    #[test]
+    fn grid_is_the_thesis_grid() {
+        let g = GbsConfig::default().grid();
+        assert_eq!(g.len(), 320);
+        let max_x = g.iter().map(|d| d[0]).fold(f64::MIN, f64::max);
+        let min_y = g.iter().map(|d| d[1]).fold(f64::MAX, f64::min);
+        assert!((max_x - 0.032).abs() < 1e-12 && (min_y + 0.039).abs() < 1e-12);
+    }
+
+    #[test]
+    fn moves_to_the_best_predicted_displacement() {
+        let robot_offset = std::rc::Rc::new(std::cell::Cell::new([0.0, 0.0]));
+        let mut robot = PlaneRobot::new([1.0, 0.0, 0.5]).sharing(robot_offset.clone());
+        let mut model = FieldModel::new([0.011, -0.017], robot_offset);
+        let out = gbs(&mut robot, &mut model, &GbsConfig::default(), &mut |_| {
+            go_on()
+        })
+        .unwrap();
+        // The nearest grid point to the optimum: spacing 6.4/15 mm in x, 7.8/19 mm in y.
+        assert!((out.offset[0] - 0.011).abs() <= 0.0022, "{out:?}");
+        assert!((out.offset[1] + 0.017).abs() <= 0.0021, "{out:?}");
+        assert_eq!(robot.offsets.last(), Some(&out.offset));
+        assert_eq!(out.grid.len(), 320);
+    }
+
+    #[test]
+    fn model_failures_and_missing_view_are_errors() {
+        let cell = std::rc::Rc::new(std::cell::Cell::new([0.0, 0.0]));
+        let mut robot = PlaneRobot::new([1.0, 0.0, 0.5]).sharing(cell.clone());
+        let mut model = FieldModel::new([0.0, 0.0], cell.clone()).failing();
+        assert!(matches!(
+            gbs(&mut robot, &mut model, &GbsConfig::default(), &mut |_| {
+                go_on()
+            }),
+            Err(ServoError::Model(_))
+        ));
+        let mut model = FieldModel::new([0.0, 0.0], cell.clone()).nan();
+        assert!(matches!(
+            gbs(&mut robot, &mut model, &GbsConfig::default(), &mut |_| {
+                go_on()
+            }),
+            Err(ServoError::Model(_))
+        ));
+        let mut blind = PlaneRobot::new([1.0, 0.0, 0.5])
+            .sharing(cell.clone())
+            .blind();
+        let mut model = FieldModel::new([0.0, 0.0], cell);
+        assert!(matches!(
+            gbs(&mut blind, &mut model, &GbsConfig::default(), &mut |_| {
+                go_on()
+            }),
+            Err(ServoError::Robot(_))
+        ));
+        assert!(blind.offsets.is_empty(), "no motion after a failure");
+        let bad = GbsConfig {
+            nx: 1,
+            ..Default::default()
+        };
+        assert!(matches!(bad.validate(), Err(ServoError::Config(_))));
+    }
+}

@@ -1,0 +1,156 @@
+//! Test doubles: a robot that moves in a plane in front of one berry and a model whose
+//! accuracy is a known smooth field over the robot's offset.
+
+use std::cell::Cell;
+use std::ops::ControlFlow;
+use std::rc::Rc;
+
+use crate::{AccuracyModel, Observation, Prediction, Result, Robot, ServoError, View};
+
+pub fn go_on() -> ControlFlow<()> {
+    ControlFlow::Continue(())
+}
+
+pub struct PlaneRobot {
+    berry: [f64; 3],
+    others: Vec<[f64; 3]>,
+    error: f64,
+    shrink: bool,
+    reachable: bool,
+    has_view: bool,
+    observations: usize,
+    offset: Rc<Cell<[f64; 2]>>,
+    pub approached: Vec<[f64; 3]>,
+    pub offsets: Vec<[f64; 2]>,
+}
+
+impl PlaneRobot {
+    pub fn new(berry: [f64; 3]) -> PlaneRobot {
+        PlaneRobot {
+            berry,
+            others: vec![],
+            error: 0.0,
+            shrink: true,
+            reachable: true,
+            has_view: true,
+            observations: 0,
+            offset: Rc::new(Cell::new([0.0, 0.0])),
+            approached: vec![],
+            offsets: vec![],
+        }
+    }
+    /// The first observation is off by `e` along x; each later one by half the previous.
+    pub fn with_estimate_error(mut self, e: f64) -> Self {
+        self.error = e;
+        self
+    }
+    /// The error alternates in sign and never shrinks.
+    pub fn no_shrink(mut self) -> Self {
+        self.shrink = false;
+        self
+    }
+    pub fn with_others(mut self, others: Vec<[f64; 3]>) -> Self {
+        self.others = others;
+        self
+    }
+    pub fn unreachable(mut self) -> Self {
+        self.reachable = false;
+        self
+    }
+    pub fn blind(mut self) -> Self {
+        self.has_view = false;
+        self
+    }
+    pub fn sharing(mut self, offset: Rc<Cell<[f64; 2]>>) -> Self {
+        self.offset = offset;
+        self
+    }
+    pub fn current(&self) -> [f64; 2] {
+        self.offset.get()
+    }
+}
+
+impl Robot for PlaneRobot {
+    fn approach(&mut self, target: [f64; 3], _rho: f64) -> Result<()> {
+        if !self.reachable {
+            return Err(ServoError::Unreachable("joint 2 beyond its limit".into()));
+        }
+        self.approached.push(target);
+        self.offset.set([0.0, 0.0]);
+        Ok(())
+    }
+    fn offset(&mut self, offset: [f64; 2]) -> Result<()> {
+        self.offsets.push(offset);
+        self.offset.set(offset);
+        Ok(())
+    }
+    fn observe(&mut self) -> Result<Observation> {
+        let n = self.observations as i32;
+        self.observations += 1;
+        let e = if self.shrink {
+            self.error / 2f64.powi(n)
+        } else if n % 2 == 0 {
+            self.error
+        } else {
+            -self.error
+        };
+        let mut berries = vec![[self.berry[0] + e, self.berry[1], self.berry[2]]];
+        berries.extend(self.others.iter().copied());
+        Ok(Observation {
+            berries,
+            view: self
+                .has_view
+                .then(|| View::new(2, vec![0; 12]).expect("view")),
+        })
+    }
+}
+
+/// accuracy = exp(-|offset + d - optimum|² / (2 σ²)) with σ = 1 cm, read from the shared
+/// robot offset (the "image").
+pub struct FieldModel {
+    optimum: [f64; 2],
+    offset: Rc<Cell<[f64; 2]>>,
+    fail: bool,
+    nan: bool,
+}
+
+impl FieldModel {
+    pub fn new(optimum: [f64; 2], offset: Rc<Cell<[f64; 2]>>) -> FieldModel {
+        FieldModel {
+            optimum,
+            offset,
+            fail: false,
+            nan: false,
+        }
+    }
+    pub fn failing(mut self) -> Self {
+        self.fail = true;
+        self
+    }
+    pub fn nan(mut self) -> Self {
+        self.nan = true;
+        self
+    }
+}
+
+impl AccuracyModel for FieldModel {
+    fn predict(&mut self, _view: &View, displacements: &[[f64; 2]]) -> Result<Vec<Prediction>> {
+        if self.fail {
+            return Err(ServoError::Model("session lost".into()));
+        }
+        let s2 = 0.01f64.powi(2);
+        let o = self.offset.get();
+        Ok(displacements
+            .iter()
+            .map(|d| {
+                let (ex, ey) = (o[0] + d[0] - self.optimum[0], o[1] + d[1] - self.optimum[1]);
+                let a = (-(ex * ex + ey * ey) / (2.0 * s2)).exp();
+                let a = if self.nan { f64::NAN } else { a };
+                Prediction {
+                    accuracy: a,
+                    gradient: [-a * ex / s2, -a * ey / s2],
+                }
+            })
+            .collect())
+    }
+}
