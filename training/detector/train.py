@@ -56,6 +56,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("models/detector"))
+    ap.add_argument("--export-only", type=Path, help="skip training: validate and export this run's best.pt")
     args = ap.parse_args()
 
     data_yaml = (args.data / "dataset.yaml").resolve() if args.channels == 3 else rgbd_layout(args.data.resolve())
@@ -66,19 +67,21 @@ def main() -> None:
         data_yaml.write_text(fixed + "\n")
     kind = "rgb" if args.channels == 3 else "rgbd"
     name = f"strawberry_{kind}"
-    run_dir = Path("runs") / name
-    if run_dir.exists():
-        shutil.rmtree(run_dir)
 
-    model = YOLO(args.model)
     started = time.time()
-    model.train(
-        data=str(data_yaml), imgsz=args.imgsz, epochs=args.epochs, batch=args.batch, seed=args.seed,
-        deterministic=True, device="cpu", workers=args.workers, plots=False, amp=False, cache="ram",
-        project="runs", name=name, exist_ok=True, verbose=False, patience=0,
-    )
-    train_s = time.time() - started
-    best = YOLO(str(run_dir / "weights" / "best.pt"))
+    if args.export_only:
+        best_pt = args.export_only / "weights" / "best.pt"
+        train_s = float("nan")
+    else:
+        model = YOLO(args.model)
+        model.train(
+            data=str(data_yaml), imgsz=args.imgsz, epochs=args.epochs, batch=args.batch, seed=args.seed,
+            deterministic=True, device="cpu", workers=args.workers, plots=False, amp=False, cache="ram",
+            project=str(Path("runs").resolve()), name=name, exist_ok=True, verbose=False, patience=0,
+        )
+        train_s = time.time() - started
+        best_pt = Path(model.trainer.save_dir) / "weights" / "best.pt"
+    best = YOLO(str(best_pt))
     metrics = best.val(data=str(data_yaml), imgsz=args.imgsz, split="val", device="cpu", plots=False, verbose=False)
     onnx_path = Path(best.export(format="onnx", imgsz=args.imgsz, opset=17, simplify=True, dynamic=False))
     args.out.mkdir(parents=True, exist_ok=True)

@@ -70,7 +70,9 @@ mod tests {
     #[test]
     fn the_mask_keeps_background_out_and_edges_clip() {
         let (w, h) = (8u32, 8u32);
-        let data: Vec<u16> = (0..w * h).map(|i| if i % w < 4 { 250 } else { 900 }).collect();
+        let data: Vec<u16> = (0..w * h)
+            .map(|i| if i % w < 4 { 250 } else { 900 })
+            .collect();
         let f = depth_16uc1(&data, w);
         let keep = |x: u32, _y: u32| x < 4;
         let d = window_depth_m(&f, w, h, 4.0, 4.0, Some(&keep)).unwrap();

@@ -25,8 +25,7 @@ pub struct Letterbox {
 
 impl Letterbox {
     pub fn new(image_width: u32, image_height: u32, size: u32) -> Letterbox {
-        let scale =
-            (size as f64 / image_height as f64).min(size as f64 / image_width as f64);
+        let scale = (size as f64 / image_height as f64).min(size as f64 / image_width as f64);
         let new_w = ((image_width as f64 * scale).round() as u32).max(1);
         let new_h = ((image_height as f64 * scale).round() as u32).max(1);
         let dw = (size - new_w) as f64 / 2.0;
@@ -66,10 +65,11 @@ impl Letterbox {
     }
 }
 
-/// The 8-bit depth channel of the RGB-D models, from depth in millimetres.
-pub fn depth_channel(depth_mm: u16) -> u8 {
-    let d = depth_mm as f32 / 1000.0;
-    if depth_mm > 0 && d <= DEPTH_CLIP_M {
+/// The 8-bit depth channel of the RGB-D models, from depth in metres (NaN or <= 0: none).
+pub fn depth_channel(d: f32) -> u8 {
+    // The exporter wrote millimetre depth quantised this way; round to mm first to match it.
+    let d = (d * 1000.0).round() / 1000.0;
+    if d.is_finite() && d > 0.0 && d <= DEPTH_CLIP_M {
         (d / DEPTH_CLIP_M * 255.0).round() as u8
     } else {
         0
@@ -77,10 +77,10 @@ pub fn depth_channel(depth_mm: u16) -> u8 {
 }
 
 /// Input tensor (1 × C × S × S, row-major) for an rgb8 image and, for 4-channel models,
-/// aligned depth in millimetres.
+/// aligned depth in metres (NaN where there is none).
 pub fn tensor(
     rgb: &[u8],
-    depth_mm: Option<&[u16]>,
+    depth_m: Option<&[f32]>,
     width: u32,
     height: u32,
     size: u32,
@@ -97,7 +97,7 @@ pub fn tensor(
         });
     }
     if channels == 4 {
-        match depth_mm {
+        match depth_m {
             Some(d) if d.len() == pixels => {}
             Some(d) => {
                 return Err(VisionError::ImageSize {
@@ -129,7 +129,7 @@ pub fn tensor(
         (i0, i1, (src - i0 as f64) as f32)
     };
     let xs: Vec<_> = (0..cw).map(|x| axis(x, cw, width)).collect();
-    let depth8: Option<Vec<u8>> = depth_mm
+    let depth8: Option<Vec<u8>> = depth_m
         .filter(|_| channels == 4)
         .map(|d| d.iter().map(|&v| depth_channel(v)).collect());
     for y in 0..ch {
@@ -184,7 +184,7 @@ mod tests {
     fn channels_are_rgb_for_three_and_bgrd_for_four() {
         let (w, h) = (4, 4);
         let rgb: Vec<u8> = (0..w * h).flat_map(|_| [200u8, 100, 50]).collect();
-        let depth = vec![150u16; (w * h) as usize];
+        let depth = vec![0.150f32; (w * h) as usize];
         let (t3, lb) = tensor(&rgb, None, w, h, 4, 3).unwrap();
         assert_eq!(lb.top, 0);
         assert_eq!(t3[0], 200.0 / 255.0);
@@ -193,10 +193,11 @@ mod tests {
         let (t4, _) = tensor(&rgb, Some(&depth), w, h, 4, 4).unwrap();
         assert_eq!(t4[0], 50.0 / 255.0);
         assert_eq!(t4[32], 200.0 / 255.0);
-        assert_eq!(t4[48], depth_channel(150) as f32 / 255.0);
-        assert_eq!(depth_channel(150), 128);
-        assert_eq!(depth_channel(301), 0);
-        assert_eq!(depth_channel(0), 0);
+        assert_eq!(t4[48], depth_channel(0.150) as f32 / 255.0);
+        assert_eq!(depth_channel(0.150), 128);
+        assert_eq!(depth_channel(0.301), 0);
+        assert_eq!(depth_channel(0.0), 0);
+        assert_eq!(depth_channel(f32::NAN), 0);
     }
 
     #[test]
@@ -208,7 +209,7 @@ mod tests {
         assert_eq!(t[2 * 8], 0.0);
         assert!(tensor(&rgb[1..], None, 8, 4, 8, 3).is_err());
         assert!(tensor(&rgb, None, 8, 4, 8, 4).is_err());
-        assert!(tensor(&rgb, Some(&[0u16; 3]), 8, 4, 8, 4).is_err());
+        assert!(tensor(&rgb, Some(&[0.0f32; 3]), 8, 4, 8, 4).is_err());
         assert!(tensor(&rgb, None, 8, 4, 8, 2).is_err());
     }
 

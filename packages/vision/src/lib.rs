@@ -20,7 +20,9 @@ pub use mask::Mask;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum VisionError {
-    #[error("image of {width}x{height} with {channels} channel(s) needs {expected} values, got {got}")]
+    #[error(
+        "image of {width}x{height} with {channels} channel(s) needs {expected} values, got {got}"
+    )]
     ImageSize {
         width: u32,
         height: u32,

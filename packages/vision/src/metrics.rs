@@ -87,9 +87,15 @@ impl<'a> Matcher<'a> {
             return None;
         }
         let mut order: Vec<usize> = (0..self.predictions.len())
-            .filter(|&i| self.predictions[i].class == class && self.predictions[i].score >= min_score)
+            .filter(|&i| {
+                self.predictions[i].class == class && self.predictions[i].score >= min_score
+            })
             .collect();
-        order.sort_by(|&a, &b| self.predictions[b].score.total_cmp(&self.predictions[a].score));
+        order.sort_by(|&a, &b| {
+            self.predictions[b]
+                .score
+                .total_cmp(&self.predictions[a].score)
+        });
         let mut per_image: std::collections::HashMap<usize, usize> = Default::default();
         order.retain(|&i| {
             let n = per_image.entry(self.predictions[i].image).or_default();
@@ -120,7 +126,13 @@ impl<'a> Matcher<'a> {
     /// Thesis AP of a class: mean over [`THESIS_IOUS`] at confidence ≥ 0.8.
     pub fn thesis_ap(&self, class: usize) -> Option<f64> {
         mean(THESIS_IOUS.iter().map(|&t| {
-            self.average_precision(class, t, THESIS_MIN_SCORE, usize::MAX, Integration::AllPoints)
+            self.average_precision(
+                class,
+                t,
+                THESIS_MIN_SCORE,
+                usize::MAX,
+                Integration::AllPoints,
+            )
         }))
     }
 
@@ -139,7 +151,11 @@ impl<'a> Matcher<'a> {
         let mut order: Vec<usize> = (0..self.predictions.len())
             .filter(|&i| self.predictions[i].score >= min_score)
             .collect();
-        order.sort_by(|&a, &b| self.predictions[b].score.total_cmp(&self.predictions[a].score));
+        order.sort_by(|&a, &b| {
+            self.predictions[b]
+                .score
+                .total_cmp(&self.predictions[a].score)
+        });
         let mut taken = vec![false; self.truths.len()];
         for &i in &order {
             let best = self.overlaps[i]
@@ -220,21 +236,50 @@ mod tests {
     use super::*;
 
     fn square(x: u32, y: u32, s: u32) -> Mask {
-        let px: Vec<(u32, u32)> = (y..y + s).flat_map(|yy| (x..x + s).map(move |xx| (xx, yy))).collect();
+        let px: Vec<(u32, u32)> = (y..y + s)
+            .flat_map(|yy| (x..x + s).map(move |xx| (xx, yy)))
+            .collect();
         Mask::from_pixels(&px)
     }
 
     #[test]
     fn perfect_detections_score_one_and_misses_lower_recall() {
         let truths = vec![
-            Truth { image: 0, class: 0, mask: square(0, 0, 10) },
-            Truth { image: 0, class: 0, mask: square(20, 0, 10) },
-            Truth { image: 1, class: 1, mask: square(0, 0, 10) },
+            Truth {
+                image: 0,
+                class: 0,
+                mask: square(0, 0, 10),
+            },
+            Truth {
+                image: 0,
+                class: 0,
+                mask: square(20, 0, 10),
+            },
+            Truth {
+                image: 1,
+                class: 1,
+                mask: square(0, 0, 10),
+            },
         ];
         let preds = vec![
-            Prediction { image: 0, class: 0, score: 0.9, mask: square(0, 0, 10) },
-            Prediction { image: 0, class: 0, score: 0.95, mask: square(20, 0, 10) },
-            Prediction { image: 1, class: 1, score: 0.9, mask: square(0, 0, 10) },
+            Prediction {
+                image: 0,
+                class: 0,
+                score: 0.9,
+                mask: square(0, 0, 10),
+            },
+            Prediction {
+                image: 0,
+                class: 0,
+                score: 0.95,
+                mask: square(20, 0, 10),
+            },
+            Prediction {
+                image: 1,
+                class: 1,
+                score: 0.9,
+                mask: square(0, 0, 10),
+            },
         ];
         let m = Matcher::new(&preds, &truths);
         assert_eq!(m.thesis_ap(0), Some(1.0));
@@ -242,8 +287,18 @@ mod tests {
         assert_eq!(m.thesis_ap(2), None);
         // Below the 0.8 confidence the thesis counts: one of two ripe truths found.
         let low = vec![
-            Prediction { image: 0, class: 0, score: 0.9, mask: square(0, 0, 10) },
-            Prediction { image: 0, class: 0, score: 0.5, mask: square(20, 0, 10) },
+            Prediction {
+                image: 0,
+                class: 0,
+                score: 0.9,
+                mask: square(0, 0, 10),
+            },
+            Prediction {
+                image: 0,
+                class: 0,
+                score: 0.5,
+                mask: square(20, 0, 10),
+            },
         ];
         let m = Matcher::new(&low, &truths);
         assert_eq!(m.thesis_ap(0), Some(0.5));
@@ -252,33 +307,87 @@ mod tests {
 
     #[test]
     fn a_false_positive_ranked_first_halves_precision_and_iou_thresholds_bite() {
-        let truths = vec![Truth { image: 0, class: 0, mask: square(0, 0, 10) }];
+        let truths = vec![Truth {
+            image: 0,
+            class: 0,
+            mask: square(0, 0, 10),
+        }];
         let preds = vec![
-            Prediction { image: 0, class: 0, score: 0.99, mask: square(50, 50, 10) },
-            Prediction { image: 0, class: 0, score: 0.9, mask: square(0, 0, 10) },
+            Prediction {
+                image: 0,
+                class: 0,
+                score: 0.99,
+                mask: square(50, 50, 10),
+            },
+            Prediction {
+                image: 0,
+                class: 0,
+                score: 0.9,
+                mask: square(0, 0, 10),
+            },
         ];
         let m = Matcher::new(&preds, &truths);
-        let ap = m.average_precision(0, 0.5, 0.8, usize::MAX, Integration::AllPoints).unwrap();
+        let ap = m
+            .average_precision(0, 0.5, 0.8, usize::MAX, Integration::AllPoints)
+            .unwrap();
         assert!((ap - 0.5).abs() < 1e-9);
         // A mask shifted by 3 px: IoU 70/130 ≈ 0.54, a hit at 0.50 only.
-        let shifted = vec![Prediction { image: 0, class: 0, score: 0.9, mask: square(3, 0, 10) }];
+        let shifted = vec![Prediction {
+            image: 0,
+            class: 0,
+            score: 0.9,
+            mask: square(3, 0, 10),
+        }];
         let m = Matcher::new(&shifted, &truths);
-        assert_eq!(m.average_precision(0, 0.5, 0.8, usize::MAX, Integration::AllPoints), Some(1.0));
-        assert_eq!(m.average_precision(0, 0.6, 0.8, usize::MAX, Integration::AllPoints), Some(0.0));
+        assert_eq!(
+            m.average_precision(0, 0.5, 0.8, usize::MAX, Integration::AllPoints),
+            Some(1.0)
+        );
+        assert_eq!(
+            m.average_precision(0, 0.6, 0.8, usize::MAX, Integration::AllPoints),
+            Some(0.0)
+        );
         assert!((m.thesis_ap(0).unwrap() - 1.0 / 6.0).abs() < 1e-9);
     }
 
     #[test]
     fn confusion_counts_classes_misses_and_ghosts() {
         let truths = vec![
-            Truth { image: 0, class: 0, mask: square(0, 0, 10) },
-            Truth { image: 0, class: 1, mask: square(20, 0, 10) },
-            Truth { image: 0, class: 2, mask: square(40, 0, 10) },
+            Truth {
+                image: 0,
+                class: 0,
+                mask: square(0, 0, 10),
+            },
+            Truth {
+                image: 0,
+                class: 1,
+                mask: square(20, 0, 10),
+            },
+            Truth {
+                image: 0,
+                class: 2,
+                mask: square(40, 0, 10),
+            },
         ];
         let preds = vec![
-            Prediction { image: 0, class: 0, score: 0.9, mask: square(0, 0, 10) },
-            Prediction { image: 0, class: 0, score: 0.9, mask: square(20, 0, 10) },
-            Prediction { image: 0, class: 1, score: 0.9, mask: square(70, 70, 5) },
+            Prediction {
+                image: 0,
+                class: 0,
+                score: 0.9,
+                mask: square(0, 0, 10),
+            },
+            Prediction {
+                image: 0,
+                class: 0,
+                score: 0.9,
+                mask: square(20, 0, 10),
+            },
+            Prediction {
+                image: 0,
+                class: 1,
+                score: 0.9,
+                mask: square(70, 70, 5),
+            },
         ];
         let c = Matcher::new(&preds, &truths).confusion(3, 0.8, 0.5);
         assert_eq!(c[0][0], 1);
@@ -289,7 +398,11 @@ mod tests {
 
     #[test]
     fn rmse_is_in_crop_pixels() {
-        let r = widest_rmse(&[([0.5, 0.5], [0.5, 0.55]), ([0.1, 0.1], [0.1, 0.15])], 224.0).unwrap();
+        let r = widest_rmse(
+            &[([0.5, 0.5], [0.5, 0.55]), ([0.1, 0.1], [0.1, 0.15])],
+            224.0,
+        )
+        .unwrap();
         assert!((r - 11.2).abs() < 1e-9);
         assert_eq!(widest_rmse(&[], 224.0), None);
     }

@@ -123,7 +123,9 @@ pub fn decode(
     if predictions.1.len() != expected as usize
         || prototypes.1.len() != prototypes.0.iter().product::<i64>() as usize
     {
-        return Err(VisionError::Layout("output sizes disagree with their shapes".into()));
+        return Err(VisionError::Layout(
+            "output sizes disagree with their shapes".into(),
+        ));
     }
     let p = predictions.1;
     let mut candidates = Vec::new();
@@ -159,10 +161,9 @@ pub fn decode(
                 if kept.len() >= config.max_detections {
                     break;
                 }
-                if kept
-                    .iter()
-                    .all(|k| k.class_id != c.class_id || overlap(&k.corners, &c.corners) <= config.iou)
-                {
+                if kept.iter().all(|k| {
+                    k.class_id != c.class_id || overlap(&k.corners, &c.corners) <= config.iou
+                }) {
                     kept.push(c);
                 }
             }
@@ -195,7 +196,12 @@ pub fn decode(
     for c in candidates {
         let (x1, y1) = letterbox.to_image(c.corners[0] as f64, c.corners[1] as f64);
         let (x2, y2) = letterbox.to_image(c.corners[2] as f64, c.corners[3] as f64);
-        let (x1, y1, x2, y2) = (x1.clamp(0.0, iw), y1.clamp(0.0, ih), x2.clamp(0.0, iw), y2.clamp(0.0, ih));
+        let (x1, y1, x2, y2) = (
+            x1.clamp(0.0, iw),
+            y1.clamp(0.0, ih),
+            x2.clamp(0.0, iw),
+            y2.clamp(0.0, ih),
+        );
         if x2 - x1 < 1.0 || y2 - y1 < 1.0 {
             continue;
         }
@@ -257,7 +263,10 @@ pub fn decode(
 
 /// Class names from ultralytics' `names` metadata (`{0: 'ripe', 1: 'unripe', 2: 'affected'}`).
 pub fn parse_names(metadata: &str) -> Result<Vec<String>, VisionError> {
-    let body = metadata.trim().trim_start_matches('{').trim_end_matches('}');
+    let body = metadata
+        .trim()
+        .trim_start_matches('{')
+        .trim_end_matches('}');
     let mut names: Vec<(usize, String)> = Vec::new();
     for entry in body.split(',').map(str::trim).filter(|e| !e.is_empty()) {
         let (key, value) = entry
@@ -267,7 +276,10 @@ pub fn parse_names(metadata: &str) -> Result<Vec<String>, VisionError> {
             .trim()
             .parse()
             .map_err(|_| VisionError::Layout(format!("names metadata key {key:?}")))?;
-        let value = value.trim().trim_matches(|c| c == '\'' || c == '"').to_string();
+        let value = value
+            .trim()
+            .trim_matches(|c| c == '\'' || c == '"')
+            .to_string();
         names.push((index, value));
     }
     names.sort();
@@ -284,7 +296,11 @@ mod tests {
     use super::*;
 
     /// A synthetic head: one anchor per box, prototypes that are 1 inside a square.
-    fn head(boxes: &[([f32; 4], usize, f32)], nc: usize, size: usize) -> (Vec<i64>, Vec<f32>, Vec<i64>, Vec<f32>) {
+    fn head(
+        boxes: &[([f32; 4], usize, f32)],
+        nc: usize,
+        size: usize,
+    ) -> (Vec<i64>, Vec<f32>, Vec<i64>, Vec<f32>) {
         let n = boxes.len();
         let rows = 4 + nc + MASK_COEFFICIENTS;
         let mut p = vec![0.0f32; rows * n];
@@ -305,7 +321,12 @@ mod tests {
                 }
             }
         }
-        (vec![1, rows as i64, n as i64], p, vec![1, 32, g as i64, g as i64], protos)
+        (
+            vec![1, rows as i64, n as i64],
+            p,
+            vec![1, 32, g as i64, g as i64],
+            protos,
+        )
     }
 
     #[test]

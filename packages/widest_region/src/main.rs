@@ -1,0 +1,425 @@
+//! `widest_region`: subscribes the detector's `/strawberry/detections`, the colour image and
+//! aligned depth it was computed on (matched by stamp), camera_info and TF; publishes
+//! `/strawberry/widest_regions` (strawberry_interfaces/msg/WidestRegionArray: pixel, camera-
+//! frame point and `base_link` point per berry, or the reason it has none) and markers.
+
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use camera::{Intrinsics, Pixels, decode_image};
+use interfaces::geometry_msgs::msg::{Point, Pose, Quaternion, Vector3};
+use interfaces::sensor_msgs::msg::{CameraInfo, Image};
+use interfaces::std_msgs::msg::{ColorRGBA, Header};
+use interfaces::strawberry_interfaces::msg::{
+    StrawberryDetectionArray, WidestRegion, WidestRegionArray,
+};
+use interfaces::tf2_msgs::msg::TFMessage;
+use interfaces::visualization_msgs::msg::{Marker, MarkerArray};
+use node_runtime::{Node, NodeParams, QosClass};
+use serde::{Deserialize, Serialize};
+use transforms::TfBuffer;
+use widest_region::{Method, Regressor, lift, widest_pixels};
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct Params {
+    /// `contour_max` (thesis §4.4.1) or `regressor` (§4.4.2).
+    method: String,
+    /// ONNX regressor (used when method = regressor).
+    model: String,
+    /// Frame of `point_base`.
+    target_frame: String,
+    detections_topic: String,
+    color_topic: String,
+    depth_topic: String,
+    camera_info_topic: String,
+    /// Largest stamp difference between detections and the images they came from.
+    sync_tolerance_ms: f64,
+    publish_markers: bool,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Params {
+            method: "regressor".into(),
+            model: "models/widest_region/widest_region.onnx".into(),
+            target_frame: "base_link".into(),
+            detections_topic: "/strawberry/detections".into(),
+            color_topic: "/camera/camera/color/image_raw".into(),
+            depth_topic: "/camera/camera/aligned_depth_to_color/image_raw".into(),
+            camera_info_topic: "/camera/camera/color/camera_info".into(),
+            sync_tolerance_ms: 5.0,
+            publish_markers: true,
+        }
+    }
+}
+
+impl NodeParams for Params {
+    fn validate(&self) -> Result<(), String> {
+        self.method.parse::<Method>().map_err(|e| e.to_string())?;
+        if self.sync_tolerance_ms < 0.0 {
+            return Err("sync_tolerance_ms must be >= 0".into());
+        }
+        Ok(())
+    }
+    fn descriptions() -> &'static [(&'static str, &'static str)] {
+        &[
+            (
+                "method",
+                "contour_max (mask contour) or regressor (learned, on the expanded-box crop)",
+            ),
+            (
+                "model",
+                "ONNX regressor: crop [N,3,224,224] RGB 0-1 -> widest [N,2] normalised",
+            ),
+            (
+                "target_frame",
+                "frame of point_base, looked up in TF at the image stamp",
+            ),
+        ]
+    }
+    fn read_only() -> &'static [&'static str] {
+        &[
+            "model",
+            "detections_topic",
+            "color_topic",
+            "depth_topic",
+            "camera_info_topic",
+        ]
+    }
+}
+
+fn stamp_ns(h: &Header) -> i64 {
+    h.stamp.sec as i64 * 1_000_000_000 + h.stamp.nanosec as i64
+}
+
+/// Recent frames by stamp, so detections (which arrive later) find the images they came from.
+struct Recent<T> {
+    frames: VecDeque<(i64, T)>,
+}
+
+impl<T> Recent<T> {
+    fn push(&mut self, stamp: i64, t: T) {
+        self.frames.push_back((stamp, t));
+        while self.frames.len() > 30 {
+            self.frames.pop_front();
+        }
+    }
+    fn find(&self, stamp: i64, tolerance: i64) -> Option<&T> {
+        self.frames
+            .iter()
+            .filter(|(s, _)| (s - stamp).abs() <= tolerance)
+            .min_by_key(|(s, _)| (s - stamp).abs())
+            .map(|(_, t)| t)
+    }
+}
+
+fn main() -> anyhow::Result<()> {
+    let mut node =
+        Node::<Params>::init("widest_region").context("starting the widest_region node")?;
+    let params = node.params().get();
+    let mut regressor = match params.method.parse::<Method>()? {
+        Method::Regressor => Some(Regressor::load(&params.model).with_context(|| {
+            format!("loading the regressor (parameter model = {})", params.model)
+        })?),
+        Method::ContourMax => None,
+    };
+    let detections_sub = node
+        .subscription::<StrawberryDetectionArray>(&params.detections_topic, QosClass::Reliable)?;
+    let color_sub = node.subscription::<Image>(&params.color_topic, QosClass::SensorData)?;
+    let depth_sub = node.subscription::<Image>(&params.depth_topic, QosClass::SensorData)?;
+    let info_sub =
+        node.subscription::<CameraInfo>(&params.camera_info_topic, QosClass::Reliable)?;
+    let tf_sub = node.subscription::<TFMessage>("/tf", QosClass::Tf)?;
+    let tf_static_sub = node.subscription::<TFMessage>("/tf_static", QosClass::Latched)?;
+    let regions_pub =
+        node.publisher::<WidestRegionArray>("/strawberry/widest_regions", QosClass::Reliable)?;
+    let markers_pub =
+        node.publisher::<MarkerArray>("/strawberry/widest_regions/markers", QosClass::Reliable)?;
+
+    let mut colors: Recent<Image> = Recent {
+        frames: VecDeque::new(),
+    };
+    let mut depths: Recent<Image> = Recent {
+        frames: VecDeque::new(),
+    };
+    let mut intrinsics: Option<Intrinsics> = None;
+    let mut tf = TfBuffer::new(10.0, 0.2);
+    let mut last_report = Instant::now();
+    let (mut published, mut skipped) = (0u64, 0u64);
+    while node.ok() {
+        let mut idle = true;
+        let params = node.params().get();
+        let method: Method = params.method.parse().unwrap_or(Method::ContourMax);
+        if method == Method::Regressor && regressor.is_none() {
+            match Regressor::load(&params.model) {
+                Ok(r) => regressor = Some(r),
+                Err(e) => tracing::warn!("method regressor: {e}; using contour_max until it loads"),
+            }
+        }
+        while let Ok(Some((m, _))) = tf_static_sub.take() {
+            tf.insert_all(&m.transforms, true);
+            idle = false;
+        }
+        while let Ok(Some((m, _))) = tf_sub.take() {
+            tf.insert_all(&m.transforms, false);
+            idle = false;
+        }
+        loop {
+            match info_sub.take() {
+                Ok(Some((info, _))) => {
+                    intrinsics = Intrinsics::from_camera_info(&info);
+                    if intrinsics.is_none() {
+                        tracing::warn!("camera_info with an unusable K or size; ignored");
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => tracing::warn!("undecodable camera_info: {e:?}"),
+            }
+        }
+        loop {
+            match color_sub.take() {
+                Ok(Some((img, _))) => colors.push(stamp_ns(&img.header), img),
+                Ok(None) => break,
+                Err(e) => tracing::warn!("undecodable colour message: {e:?}"),
+            }
+        }
+        loop {
+            match depth_sub.take() {
+                Ok(Some((img, _))) => depths.push(stamp_ns(&img.header), img),
+                Ok(None) => break,
+                Err(e) => tracing::warn!("undecodable depth message: {e:?}"),
+            }
+        }
+        loop {
+            let detections = match detections_sub.take() {
+                Ok(Some((d, _))) => d,
+                Ok(None) => break,
+                Err(e) => {
+                    skipped += 1;
+                    tracing::warn!("undecodable detections message: {e:?}");
+                    continue;
+                }
+            };
+            idle = false;
+            let tol = (params.sync_tolerance_ms * 1e6) as i64;
+            let stamp = stamp_ns(&detections.header);
+            let effective = if method == Method::Regressor && regressor.is_some() {
+                Method::Regressor
+            } else {
+                Method::ContourMax
+            };
+            let msg = regions(
+                &detections,
+                effective,
+                regressor.as_mut(),
+                colors.find(stamp, tol),
+                depths.find(stamp, tol),
+                intrinsics.as_ref(),
+                &tf,
+                &params.target_frame,
+            );
+            if params.publish_markers {
+                let _ = markers_pub.publish(markers(&msg));
+            }
+            if let Err(e) = regions_pub.publish(msg) {
+                tracing::warn!("publishing widest regions: {e:?}");
+            }
+            published += 1;
+        }
+        if last_report.elapsed() > Duration::from_secs(10) {
+            tracing::info!("{published} widest-region sets published, {skipped} inputs skipped");
+            last_report = Instant::now();
+        }
+        if idle {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn regions(
+    detections: &StrawberryDetectionArray,
+    method: Method,
+    regressor: Option<&mut Regressor>,
+    color: Option<&Image>,
+    depth: Option<&Image>,
+    intrinsics: Option<&Intrinsics>,
+    tf: &TfBuffer,
+    target_frame: &str,
+) -> WidestRegionArray {
+    let header = detections.header.clone();
+    let berries: Vec<(vision::Mask, [f64; 4])> = detections
+        .detections
+        .iter()
+        .map(|d| {
+            let mask = detector::output::masks_of(d).unwrap_or_else(vision::Mask::empty);
+            let b = &d.bbox;
+            (
+                mask,
+                [
+                    b.x_offset as f64,
+                    b.y_offset as f64,
+                    b.width as f64,
+                    b.height as f64,
+                ],
+            )
+        })
+        .collect();
+    let rgb = color.and_then(|c| match decode_image(c) {
+        Ok(decoded) => match decoded.pixels {
+            Pixels::Rgb8(rgb) => image::RgbImage::from_raw(decoded.width, decoded.height, rgb),
+            Pixels::Mono8(m) => image::RgbImage::from_raw(
+                decoded.width,
+                decoded.height,
+                m.iter().flat_map(|&v| [v, v, v]).collect(),
+            ),
+            Pixels::DepthM(_) => None,
+        },
+        Err(e) => {
+            tracing::warn!("colour image: {e}");
+            None
+        }
+    });
+    // Without the colour frame the regressor cannot run; ContourMax still can.
+    let method = if method == Method::Regressor && rgb.is_none() {
+        tracing::warn!(
+            "no colour frame with the detections' stamp; using contour_max for this set"
+        );
+        Method::ContourMax
+    } else {
+        method
+    };
+    let pixels = match widest_pixels(method, regressor, rgb.as_ref(), &berries) {
+        Ok(p) => p,
+        Err(e) => {
+            tracing::warn!("widest region: {e}");
+            vec![None; berries.len()]
+        }
+    };
+    let depth_m: Result<Vec<f32>, String> = match depth {
+        None => Err("no depth frame with the detections' stamp".into()),
+        Some(d) => match decode_image(d) {
+            Ok(decoded) => match decoded.pixels {
+                Pixels::DepthM(m) => Ok(m),
+                _ => Err(format!(
+                    "depth encoding {} is not 16UC1 or 32FC1",
+                    d.encoding
+                )),
+            },
+            Err(e) => Err(format!("depth image: {e}")),
+        },
+    };
+    let camera_to_target = tf
+        .lookup(target_frame, &header.frame_id, stamp_ns(&header))
+        .map_err(|e| e.to_string());
+    let regions = detections
+        .detections
+        .iter()
+        .zip(&pixels)
+        .zip(&berries)
+        .map(|((d, pixel), (mask, _))| {
+            let mut r = WidestRegion {
+                berry_id: d.id,
+                track_id: d.track_id,
+                class_id: d.class_id,
+                method: match method {
+                    Method::ContourMax => WidestRegion::METHOD_CONTOUR_MAX,
+                    Method::Regressor => WidestRegion::METHOD_REGRESSOR,
+                },
+                ..Default::default()
+            };
+            r.point_base.header = Header {
+                stamp: header.stamp.clone(),
+                frame_id: target_frame.to_string(),
+            };
+            let Some(uv) = pixel else {
+                r.invalid_reason = "empty mask".into();
+                return r;
+            };
+            (r.u, r.v) = (uv[0] as f32, uv[1] as f32);
+            let k = match intrinsics {
+                Some(k) => k,
+                None => {
+                    r.invalid_reason = "no camera_info received".into();
+                    return r;
+                }
+            };
+            let depth = match &depth_m {
+                Ok(m) => m,
+                Err(e) => {
+                    r.invalid_reason = e.clone();
+                    return r;
+                }
+            };
+            let p = match lift(*uv, depth, k, Some(mask)) {
+                Ok(p) => p,
+                Err(e) => {
+                    r.invalid_reason = e.into();
+                    return r;
+                }
+            };
+            r.point_camera = Point {
+                x: p[0],
+                y: p[1],
+                z: p[2],
+            };
+            match &camera_to_target {
+                Ok(t) => {
+                    let q = t * nalgebra::Point3::new(p[0], p[1], p[2]);
+                    r.point_base.point = Point {
+                        x: q.x,
+                        y: q.y,
+                        z: q.z,
+                    };
+                    r.valid = true;
+                }
+                Err(e) => r.invalid_reason = format!("TF: {e}"),
+            }
+            r
+        })
+        .collect();
+    WidestRegionArray { header, regions }
+}
+
+fn markers(msg: &WidestRegionArray) -> MarkerArray {
+    let mut markers = vec![Marker {
+        header: msg.header.clone(),
+        ns: "widest_regions".into(),
+        action: Marker::DELETEALL,
+        ..Default::default()
+    }];
+    for (i, r) in msg.regions.iter().enumerate().filter(|(_, r)| r.valid) {
+        markers.push(Marker {
+            header: r.point_base.header.clone(),
+            ns: "widest_regions".into(),
+            id: i as i32,
+            r#type: Marker::SPHERE,
+            action: Marker::ADD,
+            pose: Pose {
+                position: r.point_base.point.clone(),
+                orientation: Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 1.0,
+                },
+            },
+            scale: Vector3 {
+                x: 0.01,
+                y: 0.01,
+                z: 0.01,
+            },
+            color: ColorRGBA {
+                r: 1.0,
+                g: 1.0,
+                b: 1.0,
+                a: 1.0,
+            },
+            ..Default::default()
+        });
+    }
+    MarkerArray { markers }
+}
