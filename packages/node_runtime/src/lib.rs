@@ -16,6 +16,7 @@ mod node;
 pub mod param_services;
 pub mod params;
 pub mod qos;
+pub mod raw;
 pub mod service;
 
 pub use action::{ActionEvent, ActionServer, GoalId};
