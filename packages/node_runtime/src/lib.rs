@@ -9,6 +9,7 @@
 //!   rmw_fastrtps clients alike ([`service`], [`action`]); clean SIGINT / SIGTERM shutdown.
 
 pub mod action;
+pub mod action_client;
 pub mod args;
 pub mod clock;
 pub mod logging;
@@ -20,6 +21,7 @@ pub mod raw;
 pub mod service;
 
 pub use action::{ActionEvent, ActionServer, GoalId};
+pub use action_client::{ActionClient, ClientTiming, GoalState};
 pub use args::RosArgs;
 pub use clock::Clock;
 pub use node::{Node, rate_sleep, request_shutdown, shutdown_requested};
