@@ -12,7 +12,7 @@ mod messages;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use interfaces::control_msgs::action::{FollowJointTrajectory, FollowJointTrajectory_Result};
+use arm_controller::{Tolerances, TrajectoryServer};
 use interfaces::rosgraph_msgs::msg::Clock;
 use interfaces::sensor_msgs::msg::{
     CameraInfo, CompressedImage, Image, JointState, LaserScan, Range,
@@ -23,13 +23,13 @@ use interfaces::strawberry_interfaces::srv::{
     RegenerateWorld, RegenerateWorld_Response, ResetSim, ResetSim_Response,
 };
 use interfaces::tf2_msgs::msg::TFMessage;
-use node_runtime::{ActionEvent, GoalId, Node, NodeParams, QosClass};
+use interfaces::trajectory_msgs::msg::JointTrajectory;
+use node_runtime::{Node, NodeParams, QosClass};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
 use sim::world::WorldParams;
 use sim::{HOME, Sim};
-use trajectory::{Controller, ControllerConfig, JointLimits, Status};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -55,6 +55,9 @@ struct Params {
     path_tolerance: f64,
     goal_tolerance: f64,
     goal_time: f64,
+    /// Streamed commands on /arm_controller/joint_trajectory older than this stop the arm
+    /// (JTC's `cmd_timeout`), s; 0 = never.
+    command_timeout: f64,
 }
 
 impl Default for Params {
@@ -76,6 +79,7 @@ impl Default for Params {
             path_tolerance: 0.2,
             goal_tolerance: 0.02,
             goal_time: 2.0,
+            command_timeout: 0.5,
         }
     }
 }
@@ -151,7 +155,6 @@ struct Schedule {
     next_camera: f64,
     next_joints: f64,
     next_reading: f64,
-    last_feedback: f64,
     wall_start: Instant,
     sim_start: f64,
 }
@@ -163,7 +166,6 @@ impl Schedule {
             next_camera: 0.0,
             next_joints: 0.0,
             next_reading: 0.0,
-            last_feedback: 0.0,
             wall_start: Instant::now(),
             sim_start: sim_time,
         }
@@ -207,18 +209,14 @@ fn publish<T: serde::Serialize + std::fmt::Debug>(
     }
 }
 
-fn controller(sim: &Sim, params: &Params) -> anyhow::Result<Controller> {
-    let joints = sim.description.arm_joints();
-    let config = ControllerConfig::new(
-        joints.iter().map(|j| j.name.clone()).collect(),
-        joints
-            .iter()
-            .map(|j| JointLimits::new(j.lower, j.upper, j.velocity))
-            .collect(),
-    )
-    .with_all_joint_constraints(params.path_tolerance, params.goal_tolerance)
-    .with_goal_time(params.goal_time);
-    Controller::new(config).map_err(|e| anyhow::anyhow!("controller config: {e}"))
+fn controller(sim: &Sim, params: &Params) -> anyhow::Result<trajectory::Controller> {
+    let tolerances = Tolerances {
+        path: params.path_tolerance,
+        goal: params.goal_tolerance,
+        goal_time: params.goal_time,
+    };
+    arm_controller::arm_controller(&sim.description, tolerances)
+        .map_err(|e| anyhow::anyhow!("controller config: {e}"))
 }
 
 fn main() -> anyhow::Result<()> {
@@ -264,8 +262,8 @@ fn main() -> anyhow::Result<()> {
     };
     let mut regenerate = node.service::<RegenerateWorld>("/sim/regenerate_world")?;
     let mut reset = node.service::<ResetSim>("/sim/reset")?;
-    let mut follow =
-        node.action_server::<FollowJointTrajectory>("/arm_controller/follow_joint_trajectory")?;
+    let commands =
+        node.subscription::<JointTrajectory>(arm_controller::COMMAND_TOPIC, QosClass::Reliable)?;
 
     let urdf_text = std::fs::read_to_string(robot_description::default_urdf_path())
         .context("reading the URDF")?;
@@ -280,11 +278,13 @@ fn main() -> anyhow::Result<()> {
         "/tf_static",
     );
 
-    let mut controller = controller(&sim, &params)?;
-    let mut execution = controller
-        .hold(&sim.arm_positions())
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut goal: Option<GoalId> = None;
+    let mut follow = TrajectoryServer::new(
+        &mut node,
+        arm_controller::ACTION_NAME,
+        controller(&sim, &params)?,
+        &sim.arm_positions(),
+    )?
+    .with_command_timeout(params.command_timeout);
     let mut rng = StdRng::seed_from_u64(params.seed as u64 ^ 0x5eed);
     let intrinsics = sim::intrinsics();
 
@@ -311,7 +311,7 @@ fn main() -> anyhow::Result<()> {
                     let arm = sim.arm_positions();
                     sim = new_sim;
                     sim.set_arm_positions(&arm);
-                    execution = controller.hold(&arm).map_err(|e| anyhow::anyhow!("{e}"))?;
+                    follow.hold(&arm, "the world was regenerated")?;
                     tracing::info!(
                         "regenerated world seed {}: {} berries",
                         request.seed,
@@ -359,95 +359,29 @@ fn main() -> anyhow::Result<()> {
                     },
                 }
             };
-            if let Some(old) = goal.take() {
-                let _ = follow.abort(
-                    &old,
-                    FollowJointTrajectory_Result {
-                        error_code: FollowJointTrajectory_Result::INVALID_GOAL,
-                        error_string: "the simulation was reset".into(),
-                    },
-                );
-            }
-            execution = controller
-                .hold(&sim.arm_positions())
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            follow.hold(&sim.arm_positions(), "the simulation was reset")?;
             reset.reply(&id, &response)?;
         }
-        for event in follow.poll(stamp.clone()) {
-            match event {
-                ActionEvent::Goal { id, goal: g } => {
-                    match controller.validate_goal_at(&g, &execution.start_state(), now) {
-                        Ok(plan) => {
-                            for w in plan.warnings() {
-                                tracing::warn!("trajectory goal: {w}");
-                            }
-                            follow.accept(&id, stamp.clone())?;
-                            if let (Some(old), Some(result)) =
-                                (goal.take(), execution.replace(plan, now))
-                            {
-                                let _ = follow.abort(&old, result);
-                            }
-                            goal = Some(id);
-                        }
-                        Err(rejection) => {
-                            // As JTC: the goal is refused, and why is logged.
-                            tracing::warn!(
-                                "trajectory goal rejected ({}): {}",
-                                rejection.error_code,
-                                rejection.message
-                            );
-                            follow.reject(&id, stamp.clone())?;
-                        }
-                    }
-                }
-                ActionEvent::Cancel { id } => {
-                    if goal == Some(id) {
-                        let result =
-                            execution
-                                .cancel()
-                                .unwrap_or_else(|| FollowJointTrajectory_Result {
-                                    error_string: "canceled".into(),
-                                    ..Default::default()
-                                });
-                        let _ = follow.canceled(&id, result);
-                        goal = None;
-                    }
-                }
+        loop {
+            match commands.take() {
+                Ok(Some((trajectory, _))) => follow.command(trajectory, now)?,
+                Ok(None) => break,
+                Err(e) => tracing::warn!("undecodable trajectory command: {e:?}"),
             }
         }
+        follow.poll(now, stamp.clone())?;
 
         // Physics: one control tick.
-        let setpoint = execution.setpoint(now);
+        let setpoint = follow.setpoint(now);
         let mut target = [0.0; 5];
         target.copy_from_slice(&setpoint.positions[..5]);
         sim.set_arm_targets(&target);
         sim.step(TICK);
         let now = sim.time();
         let stamp = messages::stamp(now);
-        match execution.update(now, &sim.arm_positions(), &sim.arm_velocities()) {
-            Ok(Status::Executing(feedback)) => {
-                if let Some(id) = goal
-                    && now - schedule.last_feedback >= 0.05
-                {
-                    schedule.last_feedback = now;
-                    let _ = follow.publish_feedback(&id, *feedback);
-                }
-            }
-            Ok(Status::Succeeded(result)) => {
-                if let Some(id) = goal.take() {
-                    let _ = follow.succeed(&id, result);
-                }
-            }
-            Ok(Status::Aborted(result)) => {
-                if let Some(id) = goal.take() {
-                    tracing::warn!("trajectory aborted: {}", result.error_string);
-                    let _ = follow.abort(&id, result);
-                }
-            }
-            Ok(Status::Idle) => {}
-            Err(e) => tracing::error!("trajectory monitor: {e}"),
+        if let Err(e) = follow.update(now, &sim.arm_positions(), &sim.arm_velocities()) {
+            tracing::error!("trajectory monitor: {e}");
         }
-        follow.expire(32);
         publish(
             &p.clock,
             Clock {
@@ -502,8 +436,9 @@ fn main() -> anyhow::Result<()> {
                 || latest.goal_tolerance != params.goal_tolerance
                 || latest.goal_time != params.goal_time
             {
-                controller = self::controller(&sim, &latest)?;
+                follow.set_controller(self::controller(&sim, &latest)?);
             }
+            follow.set_command_timeout(latest.command_timeout);
             if latest.rate_factor != params.rate_factor {
                 schedule.repace(sim.time());
             }
