@@ -89,7 +89,7 @@ def main() -> None:
     shutil.copyfile(onnx_path, target)
     summary = {
         "model": args.model, "channels": args.channels, "imgsz": args.imgsz, "epochs": args.epochs,
-        "batch": args.batch, "seed": args.seed, "data": str(args.data), "train_seconds": round(train_s),
+        "batch": args.batch, "seed": args.seed, "data": str(args.data), "train_seconds": None if train_s != train_s else round(train_s),
         "val_mask_map50_95": float(metrics.seg.map), "val_mask_map50": float(metrics.seg.map50),
         "val_box_map50_95": float(metrics.box.map),
         "train_images": len(list((args.data / "train" / "images").glob("*.png"))),

@@ -51,11 +51,7 @@ impl TensorInfo {
     /// Whether a concrete `shape` fits this declaration.
     pub fn accepts(&self, shape: &[i64]) -> bool {
         self.shape.len() == shape.len()
-            && self
-                .shape
-                .iter()
-                .zip(shape)
-                .all(|(&d, &s)| d < 0 || d == s)
+            && self.shape.iter().zip(shape).all(|(&d, &s)| d < 0 || d == s)
     }
 }
 
@@ -90,13 +86,32 @@ impl std::fmt::Debug for Model {
     }
 }
 
+/// Where `cargo xtask setup` unpacks the runtime, relative to the repository root.
+const BUNDLED: &str = ".deps/onnxruntime/libonnxruntime.so.1.31.1";
+
+/// The setup's runtime, for binaries started without cargo (which sets ORT_DYLIB_PATH): looked
+/// for from the working directory and from the executable's folder (target/<profile>/) upwards.
+fn bundled_runtime() -> Option<PathBuf> {
+    let mut starts = vec![std::env::current_dir().ok()?];
+    if let Ok(exe) = std::env::current_exe() {
+        starts.extend(exe.parent().map(Path::to_path_buf));
+    }
+    starts
+        .iter()
+        .flat_map(|s| s.ancestors().map(|a| a.join(BUNDLED)).collect::<Vec<_>>())
+        .find(|p| p.is_file())
+}
+
 fn environment() -> Result<&'static ort::environment::Environment> {
     static ENV: OnceLock<std::result::Result<ort::environment::Environment, String>> =
         OnceLock::new();
     ENV.get_or_init(|| {
         let path = std::env::var_os("ORT_DYLIB_PATH")
             .map(PathBuf::from)
-            .ok_or_else(|| "ORT_DYLIB_PATH is not set".to_string())?;
+            .or_else(bundled_runtime)
+            .ok_or_else(|| {
+                format!("ORT_DYLIB_PATH is not set and no {BUNDLED} was found here or above the executable")
+            })?;
         if !path.exists() {
             return Err(format!("{} does not exist", path.display()));
         }
@@ -254,13 +269,12 @@ impl Model {
                     shape
                 )));
             }
-            let tensor =
-                Tensor::from_array((shape.to_vec(), data.to_vec())).map_err(|e| {
-                    InferenceError::Run {
-                        path: self.path.clone(),
-                        reason: e.to_string(),
-                    }
-                })?;
+            let tensor = Tensor::from_array((shape.to_vec(), data.to_vec())).map_err(|e| {
+                InferenceError::Run {
+                    path: self.path.clone(),
+                    reason: e.to_string(),
+                }
+            })?;
             values.push((info.name.clone(), tensor.into_dyn()));
         }
         let path = self.path.clone();
@@ -273,7 +287,12 @@ impl Model {
             .run(
                 values
                     .into_iter()
-                    .map(|(n, v)| (std::borrow::Cow::from(n), ort::session::SessionInputValue::from(v)))
+                    .map(|(n, v)| {
+                        (
+                            std::borrow::Cow::from(n),
+                            ort::session::SessionInputValue::from(v),
+                        )
+                    })
                     .collect::<Vec<_>>(),
             )
             .map_err(run_err)?;

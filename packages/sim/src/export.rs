@@ -16,12 +16,10 @@ use crate::render::Frame;
 use crate::world::{Berry, BerryClass, WorldParams};
 use crate::{COLOR_OPTICAL_FRAME, Sim, SimError};
 
-/// Depth beyond this is cut from the RGB-D channel, as MaskRCNN-D did (thesis §5.1).
-pub const DEPTH_CLIP_M: f32 = 0.30;
-/// Crops are resized to this square (the regressor's input, thesis §4.4.2).
-pub const CROP_SIZE: u32 = 224;
-/// The crop is the berry's box grown by this factor about its centre (and made square).
-pub const CROP_EXPANSION: f64 = 1.4;
+// The RGB-D channel and the regressor's crop are defined once, in the perception library the
+// detector and widest-region nodes run on, so training data and inference cannot drift apart.
+pub use vision::letterbox::DEPTH_CLIP_M;
+pub use vision::widest::{CROP_EXPANSION, CROP_SIZE};
 /// Visible pixels below this make no annotation.
 pub const MIN_PIXELS: u32 = 60;
 
@@ -229,11 +227,7 @@ pub fn export(config: &ExportConfig, progress: &dyn Fn(u64)) -> Result<(u64, u64
             let rgbd = RgbaImage::from_fn(width, height, |x, y| {
                 let i = (y * width + x) as usize;
                 let d = frame.depth[i];
-                let a = if d.is_finite() && d > 0.0 && d <= DEPTH_CLIP_M {
-                    (d / DEPTH_CLIP_M * 255.0).round() as u8
-                } else {
-                    0
-                };
+                let a = vision::letterbox::depth_channel(d);
                 image::Rgba([
                     frame.rgb[i * 3],
                     frame.rgb[i * 3 + 1],
@@ -310,37 +304,10 @@ pub fn export(config: &ExportConfig, progress: &dyn Fn(u64)) -> Result<(u64, u64
 /// The expanded, square box around `bbox` resized to CROP_SIZE, and the widest region in
 /// crop coordinates normalised to [0, 1]; `None` when the label falls outside the crop.
 pub fn crop(rgb: &RgbImage, bbox: [u32; 4], widest: [f64; 2]) -> Option<(RgbImage, [f64; 2])> {
-    let (cx, cy) = (
-        bbox[0] as f64 + bbox[2] as f64 / 2.0,
-        bbox[1] as f64 + bbox[3] as f64 / 2.0,
-    );
-    let side = (bbox[2].max(bbox[3]) as f64 * CROP_EXPANSION).max(8.0);
-    let (x0, y0) = (
-        (cx - side / 2.0).round() as i64,
-        (cy - side / 2.0).round() as i64,
-    );
-    let side_px = side.round() as u32;
-    let mut square = RgbImage::new(side_px, side_px);
-    for y in 0..side_px {
-        for x in 0..side_px {
-            let (sx, sy) = (x0 + x as i64, y0 + y as i64);
-            if sx >= 0 && sy >= 0 && (sx as u32) < rgb.width() && (sy as u32) < rgb.height() {
-                square.put_pixel(x, y, *rgb.get_pixel(sx as u32, sy as u32));
-            }
-        }
-    }
-    let label = [
-        (widest[0] - x0 as f64) / side,
-        (widest[1] - y0 as f64) / side,
-    ];
+    let frame = vision::widest::ExpandedBox::of(bbox.map(|v| v as f64));
+    let label = frame.normalise(widest);
     if !(0.0..=1.0).contains(&label[0]) || !(0.0..=1.0).contains(&label[1]) {
         return None;
     }
-    let resized = image::imageops::resize(
-        &square,
-        CROP_SIZE,
-        CROP_SIZE,
-        image::imageops::FilterType::Triangle,
-    );
-    Some((resized, label))
+    Some((frame.crop(rgb), label))
 }

@@ -1,0 +1,498 @@
+//! Perception evaluation on seeded simulated test scenes the training never saw (training
+//! used `sim_export --seed 1`; this defaults to seed 1000), printing ours beside the thesis's:
+//!
+//! - Table 6.1: AP per class (confidence ≥ 0.8, mask IoU 0.50:0.05:0.75), RGB vs RGB-D;
+//! - Table 6.2: mAP, and COCO mask mAP@[.50:.95];
+//! - Table 6.3: widest-region RMSE standalone (ground-truth masks and boxes);
+//! - Table 6.4: the four pipelines (RGB / RGB-D detector × ContourMax / regressor);
+//! - confusion matrices as PNG (thesis Fig. 6.1).
+//!
+//! `perception_eval bench` prints the speed figures: detector end to end (an Image message in →
+//! the StrawberryDetectionArray CDR bytes out) and widest-region crops per second.
+//!
+//!     cargo run --release -p perception_eval -- tables --scenes 60
+//!     cargo run --release -p perception_eval -- bench --frames 50
+
+mod figures;
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use detector::{Detector, Frame};
+use image::RgbImage;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use sim::Sim;
+use sim::world::WorldParams;
+use vision::Mask;
+use vision::metrics::{Matcher, Prediction, THESIS_MIN_SCORE, Truth, widest_rmse};
+use vision::widest::{CROP_SIZE, ExpandedBox, contour_max_of_mask};
+use vision::yolo::DecodeConfig;
+use widest_region::Regressor;
+
+const CLASSES: [&str; 3] = ["ripe", "unripe", "affected"];
+
+#[derive(Parser, Debug)]
+#[command(about = "Thesis Tables 6.1-6.4 on simulated test scenes, and the perception speed bench")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(clap::Args, Debug, Clone)]
+struct Models {
+    #[arg(long, default_value = "models/detector/strawberry_rgb.onnx")]
+    rgb_model: PathBuf,
+    #[arg(long, default_value = "models/detector/strawberry_rgbd.onnx")]
+    rgbd_model: PathBuf,
+    #[arg(long, default_value = "models/widest_region/widest_region.onnx")]
+    regressor: PathBuf,
+}
+
+#[derive(clap::Args, Debug, Clone)]
+struct Scenes {
+    /// Seed of the test worlds (the training export used seed 1).
+    #[arg(long, default_value_t = 1000)]
+    seed: u64,
+    /// Test scenes (one world and one view each).
+    #[arg(long, default_value_t = 60)]
+    scenes: u32,
+    #[arg(long, default_value_t = 3)]
+    plants_per_row: u32,
+    #[arg(long, default_value_t = 0.3)]
+    occlusion: f64,
+    #[arg(long, default_value_t = 1.0)]
+    light: f64,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Tables 6.1-6.4 and the confusion matrices.
+    Tables {
+        #[command(flatten)]
+        models: Models,
+        #[command(flatten)]
+        scenes: Scenes,
+        /// Where the confusion-matrix PNGs and the JSON summary go.
+        #[arg(long, default_value = "packages/perception_eval/docs")]
+        out: PathBuf,
+    },
+    /// Speed: detector end to end per frame, widest-region crops per second.
+    Bench {
+        #[command(flatten)]
+        models: Models,
+        #[arg(long, default_value_t = 40)]
+        frames: u32,
+        #[arg(long, default_value_t = 1000)]
+        seed: u64,
+    },
+}
+
+/// One ground-truth berry of a test scene.
+struct GtBerry {
+    class: usize,
+    mask: Mask,
+    bbox: [f64; 4],
+    /// Widest region of the full silhouette (image pixels), when it projects inside the crop.
+    widest: Option<[f64; 2]>,
+}
+
+struct Scene {
+    rgb: RgbImage,
+    depth_m: Vec<f32>,
+    truths: Vec<GtBerry>,
+}
+
+fn render_scenes(s: &Scenes) -> anyhow::Result<Vec<Scene>> {
+    let params = WorldParams {
+        plants_per_row: s.plants_per_row,
+        occlusion: s.occlusion,
+        light: s.light,
+        ..Default::default()
+    };
+    params.validate().map_err(anyhow::Error::msg)?;
+    let bar = indicatif::ProgressBar::new(s.scenes as u64).with_message("rendering test scenes");
+    let mut rng = StdRng::seed_from_u64(s.seed);
+    let mut scenes = Vec::new();
+    let mut world = 0u64;
+    while scenes.len() < s.scenes as usize {
+        let world_seed = s.seed.wrapping_mul(1_000_003).wrapping_add(world);
+        world += 1;
+        let mut sim = Sim::new(world_seed, &params)?;
+        let n = sim.world.berries.len();
+        let berry = sim.world.berries[rng.random_range(0..n)].clone();
+        let rho = rng.random_range(0.22..0.32);
+        let Some(q) = sim.facing(berry.widest_centre(), rho) else {
+            continue;
+        };
+        sim.set_arm_positions(&q);
+        let frame = sim.render()?;
+        let instances = sim::export::instances(&sim, &frame)?;
+        let owner = sim.berry_of_geom().to_vec();
+        let mut pixels: std::collections::BTreeMap<u32, Vec<(u32, u32)>> = Default::default();
+        for (i, g) in frame.geom.iter().enumerate() {
+            if *g >= 0
+                && let Some(b) = owner[*g as usize]
+            {
+                pixels
+                    .entry(b)
+                    .or_default()
+                    .push(((i % frame.width) as u32, (i / frame.width) as u32));
+            }
+        }
+        let truths = instances
+            .iter()
+            .filter(|i| i.polygon.len() >= 3)
+            .map(|inst| {
+                let mask = Mask::from_pixels(pixels.get(&inst.berry).map_or(&[][..], |v| v));
+                let bbox = inst.bbox.map(|v| v as f64);
+                let widest = inst.widest.filter(|w| {
+                    let n = ExpandedBox::of(bbox).normalise(*w);
+                    (0.0..=1.0).contains(&n[0]) && (0.0..=1.0).contains(&n[1])
+                });
+                GtBerry {
+                    class: inst.class as usize,
+                    mask,
+                    bbox,
+                    widest,
+                }
+            })
+            .collect();
+        let rgb = RgbImage::from_raw(frame.width as u32, frame.height as u32, frame.rgb)
+            .context("frame size")?;
+        // Depth as the camera driver sends it: whole millimetres, 0 (here NaN) = none.
+        let depth_m = frame
+            .depth
+            .iter()
+            .map(|&d| {
+                if d.is_finite() && d > 0.0 && d < 65.0 {
+                    (d * 1000.0).round() / 1000.0
+                } else {
+                    f32::NAN
+                }
+            })
+            .collect();
+        scenes.push(Scene {
+            rgb,
+            depth_m,
+            truths,
+        });
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(scenes)
+}
+
+/// Detections of one model on every scene: (scene, class, score, mask, bbox).
+struct Detected {
+    name: &'static str,
+    predictions: Vec<Prediction>,
+    boxes: Vec<[f64; 4]>,
+    seconds_per_frame: f64,
+}
+
+fn detect_all(name: &'static str, path: &PathBuf, scenes: &[Scene]) -> anyhow::Result<Detected> {
+    // A low threshold so COCO mAP sees the whole precision-recall curve; the thesis's
+    // tables filter at 0.8 themselves.
+    let mut detector = Detector::load(
+        path,
+        DecodeConfig {
+            confidence: 0.05,
+            ..Default::default()
+        },
+    )
+    .with_context(|| format!("the {name} model"))?;
+    let bar = indicatif::ProgressBar::new(scenes.len() as u64).with_message(name);
+    let (mut predictions, mut boxes) = (Vec::new(), Vec::new());
+    let started = Instant::now();
+    for (i, s) in scenes.iter().enumerate() {
+        let frame = Frame {
+            width: s.rgb.width(),
+            height: s.rgb.height(),
+            rgb: s.rgb.as_raw(),
+            depth_m: Some(&s.depth_m),
+        };
+        for d in detector.detect(&frame, None)? {
+            boxes.push(d.instance.bbox);
+            predictions.push(Prediction {
+                image: i,
+                class: d.instance.class_id,
+                score: d.instance.score,
+                mask: d.instance.mask,
+            });
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(Detected {
+        name,
+        predictions,
+        boxes,
+        seconds_per_frame: started.elapsed().as_secs_f64() / scenes.len().max(1) as f64,
+    })
+}
+
+fn truths_of(scenes: &[Scene]) -> Vec<Truth> {
+    scenes
+        .iter()
+        .enumerate()
+        .flat_map(|(i, s)| {
+            s.truths.iter().map(move |t| Truth {
+                image: i,
+                class: t.class,
+                mask: t.mask.clone(),
+            })
+        })
+        .collect()
+}
+
+fn fmt(v: Option<f64>) -> String {
+    v.map_or("  -  ".into(), |v| format!("{v:.3}"))
+}
+
+/// Widest-region errors (normalised in the ground truth's expanded box) of ContourMax and the
+/// regressor on `berries` = (scene, mask, box, ground-truth widest).
+fn widest_errors(
+    scenes: &[Scene],
+    berries: &[(usize, &Mask, [f64; 4], [f64; 2], [f64; 4])],
+    regressor: &mut Regressor,
+) -> anyhow::Result<(Vec<([f64; 2], [f64; 2])>, Vec<([f64; 2], [f64; 2])>)> {
+    let mut contour = Vec::new();
+    let mut learned = Vec::new();
+    let crops: Vec<RgbImage> = berries
+        .iter()
+        .map(|(s, _, b, _, _)| ExpandedBox::of(*b).crop(&scenes[*s].rgb))
+        .collect();
+    let predicted = regressor.predict(&crops)?;
+    for ((_, mask, bbox, truth, gt_box), p) in berries.iter().zip(predicted) {
+        let frame = ExpandedBox::of(*gt_box);
+        let t = frame.normalise(*truth);
+        if let Some(c) = contour_max_of_mask(mask) {
+            contour.push((frame.normalise(c), t));
+        } else {
+            // No contour: the error of guessing the box centre.
+            let centre = [bbox[0] + bbox[2] / 2.0, bbox[1] + bbox[3] / 2.0];
+            contour.push((frame.normalise(centre), t));
+        }
+        learned.push((frame.normalise(ExpandedBox::of(*bbox).to_image(p)), t));
+    }
+    Ok((contour, learned))
+}
+
+fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let scenes = render_scenes(s)?;
+    let truths = truths_of(&scenes);
+    let counts: Vec<usize> = (0..3).map(|c| truths.iter().filter(|t| t.class == c).count()).collect();
+    println!(
+        "test set: seed {}, {} scenes, {} berries (ripe {}, unripe {}, affected {}), occlusion {}, light {}",
+        s.seed,
+        scenes.len(),
+        truths.len(),
+        counts[0],
+        counts[1],
+        counts[2],
+        s.occlusion,
+        s.light
+    );
+    let detected = [
+        detect_all("RGB", &models.rgb_model, &scenes)?,
+        detect_all("RGB-D", &models.rgbd_model, &scenes)?,
+    ];
+    let mut regressor = Regressor::load(&models.regressor).context("the widest-region regressor")?;
+
+    let mut summary = serde_json::json!({"seed": s.seed, "scenes": scenes.len(), "berries": truths.len()});
+    println!("\nTable 6.1 — AP per class (confidence >= 0.8, mask IoU 0.50:0.05:0.75)");
+    println!("                 ripe   unripe affected |  thesis (Simulated): ripe unripe");
+    let thesis_ap = [[0.82, 0.79], [0.94, 0.89]];
+    let mut maps = Vec::new();
+    for (k, d) in detected.iter().enumerate() {
+        let m = Matcher::new(&d.predictions, &truths);
+        let aps: Vec<Option<f64>> = (0..3).map(|c| m.thesis_ap(c)).collect();
+        let valid: Vec<f64> = aps.iter().flatten().copied().collect();
+        let map = valid.iter().sum::<f64>() / valid.len().max(1) as f64;
+        let coco: Vec<f64> = (0..3).filter_map(|c| m.coco_ap(c)).collect();
+        let coco_map = coco.iter().sum::<f64>() / coco.len().max(1) as f64;
+        println!(
+            "  {:<6} ours  {}  {}  {}   |  {:.2} {:.2}",
+            d.name,
+            fmt(aps[0]),
+            fmt(aps[1]),
+            fmt(aps[2]),
+            thesis_ap[k][0],
+            thesis_ap[k][1]
+        );
+        maps.push((map, coco_map));
+        let confusion = m.confusion(3, THESIS_MIN_SCORE, 0.5);
+        let png = out.join(format!("confusion_{}.png", d.name.to_lowercase().replace('-', "")));
+        std::fs::create_dir_all(out)?;
+        figures::confusion(&png, &format!("{} detector, confidence >= 0.8, IoU >= 0.5", d.name), &CLASSES, &confusion)?;
+        summary[d.name] = serde_json::json!({
+            "ap": aps, "map": map, "coco_mask_map": coco_map, "confusion": confusion,
+            "seconds_per_frame": d.seconds_per_frame,
+        });
+    }
+    println!("\nTable 6.2 — mAP                     ours   thesis (Simulated) | COCO mask mAP@[.50:.95]");
+    println!("  MaskRCNN   -> RGB model           {:.3}  0.81               | {:.3}", maps[0].0, maps[0].1);
+    println!("  MaskRCNN-D -> RGB-D model         {:.3}  0.92               | {:.3}", maps[1].0, maps[1].1);
+
+    // Table 6.3: ground-truth masks and boxes.
+    let gt_berries: Vec<(usize, &Mask, [f64; 4], [f64; 2], [f64; 4])> = scenes
+        .iter()
+        .enumerate()
+        .flat_map(|(i, sc)| {
+            sc.truths
+                .iter()
+                .filter_map(move |t| t.widest.map(|w| (i, &t.mask, t.bbox, w, t.bbox)))
+        })
+        .collect();
+    let (contour, learned) = widest_errors(&scenes, &gt_berries, &mut regressor)?;
+    let size = CROP_SIZE as f64;
+    let (c63, r63) = (widest_rmse(&contour, size), widest_rmse(&learned, size));
+    println!("\nTable 6.3 — widest-region RMSE standalone (ground-truth masks), px of a 224 x 224 crop, {} berries", gt_berries.len());
+    println!("              ours     thesis (Simulated)");
+    println!("  ContourMax  {}   12.47", fmt(c63));
+    println!("  regressor   {}   10.21 (VGG-WSCNN)", fmt(r63));
+
+    // Table 6.4: detections (confidence >= 0.8) matched to the ground truth at IoU >= 0.5.
+    println!("\nTable 6.4 — pipelines, RMSE px (detections >= 0.8 matched to ground truth at mask IoU >= 0.5)");
+    let thesis_64 = [26.08, 21.74, 12.84, 11.30];
+    let mut pipes = Vec::new();
+    for d in &detected {
+        let mut order: Vec<usize> = (0..d.predictions.len())
+            .filter(|&i| d.predictions[i].score >= THESIS_MIN_SCORE)
+            .collect();
+        order.sort_by(|&a, &b| d.predictions[b].score.total_cmp(&d.predictions[a].score));
+        let mut taken = std::collections::HashSet::new();
+        let mut matched = Vec::new();
+        for i in order {
+            let p = &d.predictions[i];
+            let best = scenes[p.image]
+                .truths
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| !taken.contains(&(p.image, *j)))
+                .map(|(j, t)| (j, p.mask.iou(&t.mask)))
+                .filter(|(_, iou)| *iou >= 0.5)
+                .max_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((j, _)) = best {
+                taken.insert((p.image, j));
+                let t = &scenes[p.image].truths[j];
+                if let Some(w) = t.widest {
+                    matched.push((p.image, &p.mask, d.boxes[i], w, t.bbox));
+                }
+            }
+        }
+        let (c, r) = widest_errors(&scenes, &matched, &mut regressor)?;
+        pipes.push((widest_rmse(&c, size), matched.len()));
+        pipes.push((widest_rmse(&r, size), matched.len()));
+    }
+    let names = ["RGB + ContourMax", "RGB + regressor", "RGB-D + ContourMax", "RGB-D + regressor"];
+    for (k, (name, (rmse, n))) in names.iter().zip(&pipes).enumerate() {
+        println!("  Pipe {} {:<20} {}  (thesis {:.2}; {} berries)", k + 1, name, fmt(*rmse), thesis_64[k], n);
+    }
+    summary["table_6_3"] = serde_json::json!({"contour_max": c63, "regressor": r63, "berries": gt_berries.len()});
+    summary["table_6_4"] = serde_json::json!(pipes.iter().map(|(r, n)| serde_json::json!({"rmse": r, "berries": n})).collect::<Vec<_>>());
+    let path = out.join("perception_eval.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&summary)?)?;
+    println!(
+        "\nconfusion matrices and {} written; {:.0} s in all",
+        path.display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+fn bench(models: &Models, frames: u32, seed: u64) -> anyhow::Result<()> {
+    let scenes = render_scenes(&Scenes {
+        seed,
+        scenes: frames.min(10),
+        plants_per_row: 3,
+        occlusion: 0.3,
+        light: 1.0,
+    })?;
+    use interfaces::std_msgs::msg::Header;
+    let header = Header {
+        frame_id: "camera_color_optical_frame".into(),
+        ..Default::default()
+    };
+    let k = sim::intrinsics();
+    for (name, path) in [("RGB", &models.rgb_model), ("RGB-D", &models.rgbd_model)] {
+        let mut detector = Detector::load(path, DecodeConfig { confidence: 0.5, ..Default::default() })?;
+        // Messages as the node receives them.
+        let messages: Vec<_> = scenes
+            .iter()
+            .map(|s| {
+                let color = camera::rgb8_image(header.clone(), s.rgb.width(), s.rgb.height(), s.rgb.as_raw().clone())
+                    .expect("rgb8");
+                let depth = camera::depth_16uc1_mm(header.clone(), s.rgb.width(), s.rgb.height(), &s.depth_m, 0.0, 65.0)
+                    .expect("16UC1");
+                (color, depth)
+            })
+            .collect();
+        let mut run = |i: usize| -> anyhow::Result<usize> {
+            let (color, depth) = &messages[i % messages.len()];
+            let c = camera::decode_image(color)?;
+            let d = camera::decode_image(depth)?;
+            let (camera::Pixels::Rgb8(rgb), camera::Pixels::DepthM(dm)) = (c.pixels, d.pixels) else {
+                anyhow::bail!("encodings");
+            };
+            let frame = Frame { width: c.width, height: c.height, rgb: &rgb, depth_m: Some(&dm) };
+            let dets = detector.detect(&frame, Some(&k))?;
+            let msg = detector::output::detection_array(&header, c.width, c.height, "bench", &dets);
+            Ok(interfaces::cdr::to_vec(&msg)?.len())
+        };
+        run(0)?;
+        let started = Instant::now();
+        for i in 0..frames as usize {
+            run(i)?;
+        }
+        let per = started.elapsed().as_secs_f64() / frames as f64;
+        println!(
+            "detector {name:<5} end to end (Image msg -> decode -> letterbox -> ONNX -> NMS + masks -> centroids -> CDR): {:.1} ms/frame = {:.1} FPS ({} frames, 640x480, input {}x{})",
+            per * 1e3,
+            1.0 / per,
+            frames,
+            detector.input_size(),
+            detector.input_size()
+        );
+    }
+    let mut regressor = Regressor::load(&models.regressor)?;
+    let crops: Vec<RgbImage> = scenes
+        .iter()
+        .flat_map(|s| s.truths.iter().map(|t| ExpandedBox::of(t.bbox).crop(&s.rgb)))
+        .take(16)
+        .collect();
+    for batch in [1usize, 8] {
+        let n = 64usize;
+        let started = Instant::now();
+        let mut done = 0;
+        while done < n {
+            let group: Vec<RgbImage> = (0..batch).map(|j| crops[(done + j) % crops.len()].clone()).collect();
+            regressor.predict(&group)?;
+            done += batch;
+        }
+        let per = started.elapsed().as_secs_f64() / done as f64;
+        println!("widest-region regressor, batch {batch}: {:.2} ms/crop = {:.0} crops/s", per * 1e3, 1.0 / per);
+    }
+    let started = Instant::now();
+    let mut n = 0;
+    for s in &scenes {
+        for t in &s.truths {
+            let _ = contour_max_of_mask(&t.mask);
+            n += 1;
+        }
+    }
+    let per = started.elapsed().as_secs_f64() / n.max(1) as f64;
+    println!("ContourMax: {:.3} ms/berry = {:.0} berries/s", per * 1e3, 1.0 / per);
+    Ok(())
+}
+
+fn main() -> anyhow::Result<()> {
+    match Cli::parse().command {
+        Command::Tables { models, scenes, out } => tables(&models, &scenes, &out),
+        Command::Bench { models, frames, seed } => bench(&models, frames, seed),
+    }
+}
