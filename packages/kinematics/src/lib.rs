@@ -237,6 +237,8 @@ pub struct Kinematics {
     lower: ArmJoints,
     upper: ArmJoints,
     geometry: ArmGeometry,
+    /// The strip projector's axis below the camera's optical centre (optical y), metres.
+    projector_below_camera: f64,
     config: SolverConfig,
 }
 
@@ -345,7 +347,13 @@ impl Kinematics {
                 "the spectrometer front is not on the wrist roll axis".into(),
             ));
         }
+        let projector_below_camera = description
+            .fixed_transform(frames::CAMERA_COLOR_OPTICAL_FRAME, frames::PROJECTOR_FRAME)
+            .map_err(desc)?
+            .translation
+            .y;
         Ok(Kinematics {
+            projector_below_camera,
             camera: tip(Tip::Camera)?,
             front,
             tool0: tip(Tip::Tool0)?,
@@ -499,6 +507,27 @@ impl Kinematics {
                 upper: self.upper[4],
             })?;
         Ok(q)
+    }
+
+    /// The thesis's approach pose (§4.6.1, the servoing crate's `Robot::approach`): the camera
+    /// `rho` metres from `target` (base_link) along the horizontal line from the waist axis,
+    /// level, with the strip of light's axis (not the camera, which sits above it) through
+    /// the target's height. At ρ = 0.28 m the spectrometer front is then 20 cm from the berry.
+    pub fn facing(
+        &self,
+        target: &Vector3<f64>,
+        rho: f64,
+        seed: Option<&ArmJoints>,
+    ) -> Result<ArmJoints> {
+        if !target.iter().all(|v| v.is_finite()) || !rho.is_finite() || rho < 0.0 {
+            return Err(Error::InvalidGoal(format!(
+                "facing {:?} from {rho} m",
+                target.as_slice()
+            )));
+        }
+        let view = self.horizontal_approach(target)?;
+        let camera = target + Vector3::z() * self.projector_below_camera - view * rho;
+        self.camera_ik(&camera, &view, seed)
     }
 
     /// Joints that put the colour camera's optical centre at `position` looking along `view`

@@ -243,3 +243,22 @@ fn errors_carry_a_reason_and_a_message() {
     assert_eq!(e.reason(), "joint_limit");
     assert!(e.to_string().contains("j1"));
 }
+
+#[test]
+fn facing_puts_the_strip_level_with_the_target_at_rho() {
+    let kin = kin();
+    let d = kin.description().clone();
+    let target = Vector3::new(1.3, 0.1, 0.95);
+    let q = kin.facing(&target, RHO, None).unwrap();
+    let projector = d.forward(&q, frames::PROJECTOR_FRAME).unwrap();
+    let axis = projector.rotation * Vector3::z();
+    assert!(axis.z.abs() < 2e-3, "not level: {axis:?}");
+    // The projector's axis passes through the target's height, ρ − 8 cm in front.
+    let local = projector.inverse_transform_point(&target.into());
+    assert!(local.x.abs() < 1e-3 && local.y.abs() < 1e-3, "{local:?}");
+    assert!((local.z - (RHO - 0.08)).abs() < 1e-3, "{local:?}");
+    assert!(matches!(
+        kin.facing(&target, -0.1, None),
+        Err(Error::InvalidGoal(_))
+    ));
+}
