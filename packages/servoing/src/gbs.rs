@@ -5,6 +5,9 @@ use serde::Deserialize;
 
 use crate::{AccuracyModel, OnStep, Result, Robot, ServoError, Step, finite, report};
 
+/// Displacements tried, best predicted first, before GBS gives up on reaching one.
+const MAX_TRIES: usize = 10;
+
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GbsConfig {
@@ -83,13 +86,35 @@ pub fn gbs(
             grid.len()
         )));
     }
-    let (best, predicted) = predictions
+    let mut ranked: Vec<(usize, f64)> = predictions
         .iter()
         .enumerate()
         .filter(|(_, p)| p.accuracy.is_finite())
-        .max_by(|a, b| a.1.accuracy.total_cmp(&b.1.accuracy))
-        .map(|(i, p)| (grid[i], p.accuracy))
-        .ok_or_else(|| ServoError::Model("every predicted accuracy is NaN".into()))?;
+        .map(|(i, p)| (i, p.accuracy))
+        .collect();
+    if ranked.is_empty() {
+        return Err(ServoError::Model("every predicted accuracy is NaN".into()));
+    }
+    ranked.sort_by(|a, b| b.1.total_cmp(&a.1));
+    // The best predicted displacement the arm can reach: grid corners can lie outside the
+    // workspace; after MAX_TRIES unreachable ones the last reason is returned.
+    let mut last = String::new();
+    let mut chosen = None;
+    for &(i, predicted) in ranked.iter().take(MAX_TRIES) {
+        match robot.offset(grid[i]) {
+            Ok(()) => {
+                chosen = Some((grid[i], predicted));
+                break;
+            }
+            Err(ServoError::Unreachable(reason)) => last = reason,
+            Err(e) => return Err(e),
+        }
+    }
+    let Some((best, predicted)) = chosen else {
+        return Err(ServoError::Unreachable(format!(
+            "none of the {MAX_TRIES} best GBS displacements is reachable: {last}"
+        )));
+    };
     report(
         on_step,
         Step::Gbs {
@@ -97,7 +122,6 @@ pub fn gbs(
             predicted,
         },
     )?;
-    robot.offset(best)?;
     Ok(GbsOutcome {
         offset: best,
         predicted,
@@ -159,7 +183,7 @@ mod tests {
         let mut blind = PlaneRobot::new([1.0, 0.0, 0.5])
             .sharing(cell.clone())
             .blind();
-        let mut model = FieldModel::new([0.0, 0.0], cell);
+        let mut model = FieldModel::new([0.0, 0.0], cell.clone());
         assert!(matches!(
             gbs(&mut blind, &mut model, &GbsConfig::default(), &mut |_| {
                 go_on()
@@ -167,6 +191,26 @@ mod tests {
             Err(ServoError::Robot(_))
         ));
         assert!(blind.offsets.is_empty(), "no motion after a failure");
+        // The best displacement is out of reach: the next best reachable one is taken.
+        let mut fenced = PlaneRobot::new([1.0, 0.0, 0.5])
+            .sharing(cell.clone())
+            .reach(0.018);
+        let mut model = FieldModel::new([0.02, 0.0], cell.clone());
+        let out = gbs(&mut fenced, &mut model, &GbsConfig::default(), &mut |_| {
+            go_on()
+        })
+        .unwrap();
+        assert!(out.offset[0].hypot(out.offset[1]) <= 0.018, "{out:?}");
+        assert!(out.offset[0] > 0.01, "{out:?}");
+        let mut walled = PlaneRobot::new([1.0, 0.0, 0.5])
+            .sharing(cell.clone())
+            .reach(0.0);
+        assert!(matches!(
+            gbs(&mut walled, &mut model, &GbsConfig::default(), &mut |_| {
+                go_on()
+            }),
+            Err(ServoError::Unreachable(_))
+        ));
         let bad = GbsConfig {
             nx: 1,
             ..Default::default()

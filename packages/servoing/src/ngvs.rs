@@ -162,7 +162,8 @@ pub fn ngvs(
                 break NgvsStop::Oscillation;
             }
         }
-        if visits
+        // Back to where it has been before (not where it is: a small step is no oscillation).
+        if visits[..visits.len() - 1]
             .iter()
             .any(|v| (v.offset[0] - next[0]).hypot(v.offset[1] - next[1]) < config.revisit)
         {

@@ -17,6 +17,7 @@ pub struct PlaneRobot {
     error: f64,
     shrink: bool,
     reachable: bool,
+    reach: f64,
     has_view: bool,
     observations: usize,
     offset: Rc<Cell<[f64; 2]>>,
@@ -32,6 +33,7 @@ impl PlaneRobot {
             error: 0.0,
             shrink: true,
             reachable: true,
+            reach: f64::INFINITY,
             has_view: true,
             observations: 0,
             offset: Rc::new(Cell::new([0.0, 0.0])),
@@ -57,6 +59,11 @@ impl PlaneRobot {
         self.reachable = false;
         self
     }
+    /// Offsets farther than `r` from the approach pose are unreachable.
+    pub fn reach(mut self, r: f64) -> Self {
+        self.reach = r;
+        self
+    }
     pub fn blind(mut self) -> Self {
         self.has_view = false;
         self
@@ -80,6 +87,11 @@ impl Robot for PlaneRobot {
         Ok(())
     }
     fn offset(&mut self, offset: [f64; 2]) -> Result<()> {
+        if offset[0].hypot(offset[1]) > self.reach {
+            return Err(ServoError::Unreachable(format!(
+                "offset {offset:?} beyond reach"
+            )));
+        }
         self.offsets.push(offset);
         self.offset.set(offset);
         Ok(())
