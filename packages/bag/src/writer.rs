@@ -12,6 +12,48 @@ use crate::metadata::{BagMetadata, TopicInfo, TopicWithCount};
 use crate::qos::profiles_to_yaml;
 use crate::{BagError, known_definition};
 
+/// `pkg/kind/Type` references (in field types and `MSG:` headers) written as `pkg/Type`,
+/// the only form `ros2msg` parsers accept (rosidl's, hence mcap-ros2-support and Foxglove);
+/// the generated definitions of action wrapper types name their parts with three parts.
+pub(crate) fn ros2msg_schema(text: &str) -> String {
+    fn two_part(t: &str) -> Option<String> {
+        let (name, suffix) = match t.find('[') {
+            Some(i) => t.split_at(i),
+            None => (t, ""),
+        };
+        let parts: Vec<&str> = name.split('/').collect();
+        (parts.len() == 3 && parts.iter().all(|p| !p.is_empty()))
+            .then(|| format!("{}/{}{suffix}", parts[0], parts[2]))
+    }
+    let mut out = String::with_capacity(text.len());
+    for (i, line) in text.split('\n').enumerate() {
+        if i > 0 {
+            out.push('\n');
+        }
+        if let Some(name) = line.strip_prefix("MSG: ") {
+            match two_part(name.trim()) {
+                Some(n) => {
+                    out.push_str("MSG: ");
+                    out.push_str(&n);
+                }
+                None => out.push_str(line),
+            }
+            continue;
+        }
+        let trimmed = line.trim_start();
+        let first = trimmed.split_whitespace().next().unwrap_or("");
+        match (first.starts_with('#'), two_part(first)) {
+            (false, Some(n)) => {
+                out.push_str(&line[..line.len() - trimmed.len()]);
+                out.push_str(&n);
+                out.push_str(&trimmed[first.len()..]);
+            }
+            _ => out.push_str(line),
+        }
+    }
+    out
+}
+
 #[derive(Debug, Clone)]
 pub struct WriterOptions {
     /// zstd chunks (rosbag2's `--compression-mode` none; the storage compresses chunks).
@@ -144,6 +186,7 @@ impl BagWriter {
                     .or_else(|| known_definition(&info.type_name))
                     .ok_or_else(|| BagError::UnknownType(info.type_name.clone()))?;
                 let type_name = info.type_name.clone();
+                let text = ros2msg_schema(text);
                 let id = self
                     .mcap()
                     .add_schema(&type_name, "ros2msg", text.as_bytes())?;
@@ -283,5 +326,17 @@ impl Drop for BagWriter {
         if self.mcap.is_some() {
             let _ = self.finish_inner();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ros2msg_schema;
+
+    #[test]
+    fn three_part_names_become_two_part() {
+        let text = "unique_identifier_msgs/UUID goal_id\ncontrol_msgs/action/F_Feedback feedback\n  pkg/msg/T[] list # pkg/msg/T\n# a/b/c comment\n\n====\nMSG: control_msgs/action/F_Feedback\nint32 x";
+        let want = "unique_identifier_msgs/UUID goal_id\ncontrol_msgs/F_Feedback feedback\n  pkg/T[] list # pkg/msg/T\n# a/b/c comment\n\n====\nMSG: control_msgs/F_Feedback\nint32 x";
+        assert_eq!(ros2msg_schema(text), want);
     }
 }
