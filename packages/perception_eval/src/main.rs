@@ -87,6 +87,10 @@ enum Command {
         frames: u32,
         #[arg(long, default_value_t = 1000)]
         seed: u64,
+        /// Python with ultralytics (`.venv-train/bin/python`): also time the same ONNX models
+        /// through ultralytics' own predictor on the same frames and print our speed as a ratio.
+        #[arg(long)]
+        python: Option<PathBuf>,
     },
 }
 
@@ -405,7 +409,45 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn bench(models: &Models, frames: u32, seed: u64) -> anyhow::Result<()> {
+/// ultralytics' predictor on the same frames (PNG; RGB-D as RGBA with the depth channel in alpha,
+/// which OpenCV reads as B, G, R, D like training did): milliseconds per frame.
+fn python_peer(python: &std::path::Path, model: &std::path::Path, scenes: &[Scene], rgbd: bool) -> anyhow::Result<f64> {
+    let dir = std::env::temp_dir().join(format!("perception_bench_{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let mut files = Vec::new();
+    for (i, s) in scenes.iter().enumerate() {
+        let path = dir.join(format!("frame{i}.png"));
+        if rgbd {
+            let rgba = image::RgbaImage::from_fn(s.rgb.width(), s.rgb.height(), |x, y| {
+                let p = s.rgb.get_pixel(x, y).0;
+                let d = s.depth_m[(y * s.rgb.width() + x) as usize];
+                image::Rgba([p[0], p[1], p[2], vision::letterbox::depth_channel(d)])
+            });
+            rgba.save(&path)?;
+        } else {
+            s.rgb.save(&path)?;
+        }
+        files.push(path);
+    }
+    let out = std::process::Command::new(python)
+        .arg("training/bench/ultralytics_predict.py")
+        .arg(model)
+        .args(&files)
+        .output()
+        .with_context(|| format!("running {}", python.display()))?;
+    let _ = std::fs::remove_dir_all(&dir);
+    anyhow::ensure!(
+        out.status.success(),
+        "ultralytics peer failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text.lines().last().unwrap_or_default();
+    let v: serde_json::Value = serde_json::from_str(line).with_context(|| format!("peer said {text}"))?;
+    v["ms_per_frame"].as_f64().context("ms_per_frame")
+}
+
+fn bench(models: &Models, frames: u32, seed: u64, python: Option<&std::path::Path>) -> anyhow::Result<()> {
     let scenes = render_scenes(&Scenes {
         seed,
         scenes: frames.min(10),
@@ -450,6 +492,13 @@ fn bench(models: &Models, frames: u32, seed: u64) -> anyhow::Result<()> {
             run(i)?;
         }
         let per = started.elapsed().as_secs_f64() / frames as f64;
+        if let Some(py) = python {
+            let theirs = python_peer(py, path, &scenes, detector.needs_depth())?;
+            println!(
+                "detector {name:<5} ultralytics' Python predictor on the same ONNX and frames: {theirs:.1} ms/frame; ours is {:.2}x its speed",
+                theirs / (per * 1e3)
+            );
+        }
         println!(
             "detector {name:<5} end to end (Image msg -> decode -> letterbox -> ONNX -> NMS + masks -> centroids -> CDR): {:.1} ms/frame = {:.1} FPS ({} frames, 640x480, input {}x{})",
             per * 1e3,
@@ -493,6 +542,11 @@ fn bench(models: &Models, frames: u32, seed: u64) -> anyhow::Result<()> {
 fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Tables { models, scenes, out } => tables(&models, &scenes, &out),
-        Command::Bench { models, frames, seed } => bench(&models, frames, seed),
+        Command::Bench {
+            models,
+            frames,
+            seed,
+            python,
+        } => bench(&models, frames, seed, python.as_deref()),
     }
 }

@@ -58,6 +58,10 @@ struct Params {
     /// Streamed commands on /arm_controller/joint_trajectory older than this stop the arm
     /// (JTC's `cmd_timeout`), s; 0 = never.
     command_timeout: f64,
+    /// Start with the camera facing this berry (index in the world) instead of at home; -1 = home.
+    start_facing_berry: i64,
+    /// Camera distance from that berry's widest region, metres.
+    start_distance: f64,
 }
 
 impl Default for Params {
@@ -80,6 +84,8 @@ impl Default for Params {
             goal_tolerance: 0.02,
             goal_time: 2.0,
             command_timeout: 0.5,
+            start_facing_berry: -1,
+            start_distance: 0.30,
         }
     }
 }
@@ -223,6 +229,28 @@ fn main() -> anyhow::Result<()> {
     let mut node = Node::<Params>::init("sim").context("starting the sim node")?;
     let mut params = node.params().get();
     let mut sim = Sim::new(params.seed as u64, &params.world()).context("building the world")?;
+    if params.start_facing_berry >= 0 {
+        let berry = sim
+            .world
+            .berries
+            .get(params.start_facing_berry as usize)
+            .with_context(|| {
+                format!(
+                    "start_facing_berry {}: the world has {} berries",
+                    params.start_facing_berry,
+                    sim.world.berries.len()
+                )
+            })?;
+        let q = sim
+            .facing(berry.widest_centre(), params.start_distance)
+            .with_context(|| {
+                format!(
+                    "berry {} cannot be faced from {} m within the joint limits",
+                    params.start_facing_berry, params.start_distance
+                )
+            })?;
+        sim.set_arm_positions(&q);
+    }
     tracing::info!(
         "world seed {}: {} plants, {} berries",
         params.seed,

@@ -25,6 +25,8 @@ const DEBIAN_PACKAGES: &[&str] = &[
     "fastddsgen",
     "cmake",
     "libegl1",
+    // Text in the evaluation figures (plotters renders DejaVu Sans).
+    "fonts-dejavu-core",
     "libegl-mesa0",
     "libgl1-mesa-dri",
 ];
