@@ -90,15 +90,15 @@ pub fn run(args: PlayArgs, ros_argv: Vec<String>) -> anyhow::Result<()> {
     if !(args.rate > 0.0 && args.rate.is_finite()) {
         bail!("--rate must be a positive number, got {}", args.rate);
     }
-    if let Some(hz) = args.clock {
-        if !(hz > 0.0 && hz.is_finite()) {
-            bail!("--clock rate must be a positive number of Hz, got {hz}");
-        }
+    if let Some(hz) = args.clock
+        && !(hz > 0.0 && hz.is_finite())
+    {
+        bail!("--clock rate must be a positive number of Hz, got {hz}");
     }
-    if !(args.start_offset >= 0.0) {
+    if args.start_offset.is_nan() || args.start_offset < 0.0 {
         bail!("--start-offset must be >= 0");
     }
-    if !(args.delay >= 0.0) {
+    if args.delay.is_nan() || args.delay < 0.0 {
         bail!("--delay must be >= 0");
     }
     let remaps = parse_remaps(&args.remaps)?;
@@ -202,14 +202,14 @@ pub fn run(args: PlayArgs, ros_argv: Vec<String>) -> anyhow::Result<()> {
                     break 'outer;
                 }
                 let now = Instant::now();
-                if let Some((clock_pub, period)) = &clock {
-                    if now >= next_clock {
-                        let t = bag_time(now).min(msg.log_time);
-                        if clock_pub.publish(Clock { clock: to_time(t) }).is_ok() {
-                            clock_count += 1;
-                        }
-                        next_clock += *period;
+                if let Some((clock_pub, period)) = &clock
+                    && now >= next_clock
+                {
+                    let t = bag_time(now).min(msg.log_time);
+                    if clock_pub.publish(Clock { clock: to_time(t) }).is_ok() {
+                        clock_count += 1;
                     }
+                    next_clock += *period;
                 }
                 if now >= due {
                     break;

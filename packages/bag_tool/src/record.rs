@@ -69,7 +69,7 @@ pub fn run(args: RecordArgs, ros_argv: Vec<String>) -> anyhow::Result<()> {
             bail!("topic '{t}' must be an absolute name (start with '/')");
         }
     }
-    if !(args.discovery_period > 0.0) {
+    if args.discovery_period.is_nan() || args.discovery_period <= 0.0 {
         bail!("--discovery-period must be > 0");
     }
     if args.depth == 0 {

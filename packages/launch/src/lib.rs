@@ -128,7 +128,7 @@ impl LaunchFile {
         if f.nodes.is_empty() {
             return Err(LaunchError::Invalid(origin.to_owned(), "no nodes".into()));
         }
-        if !(f.shutdown_timeout > 0.0) {
+        if f.shutdown_timeout.is_nan() || f.shutdown_timeout <= 0.0 {
             return Err(LaunchError::Invalid(
                 origin.to_owned(),
                 "shutdown_timeout must be > 0".into(),
@@ -250,7 +250,7 @@ impl NodeSpec {
                 (PathBuf::from("cargo"), a)
             }
         };
-        if !(self.respawn_delay >= 0.0) {
+        if self.respawn_delay.is_nan() || self.respawn_delay < 0.0 {
             return Err("respawn_delay must be >= 0".into());
         }
         pre.append(&mut args);
