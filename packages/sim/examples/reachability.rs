@@ -11,7 +11,7 @@ fn main() {
         // Face the berry along the horizontal line from the waist axis (j1 sets the yaw).
         let dir = Vector3::new(p.x - 0.55, p.y, 0.0).normalize();
         let cam = Vector3::new(p.x, p.y, p.z + 0.055) - dir * 0.28;
-        let q = sim::scan::camera_ik(&sim.description, cam, dir);
+        let q = sim::scan::camera_ik(&sim.kinematics, cam, dir).ok();
         ok += q.is_some() as usize;
         println!(
             "berry {:>2} at base ({:.3}, {:.3}, {:.3}): {:?}",

@@ -134,8 +134,8 @@ pub fn scan_world(
             let (dx, dy) = ((u as f64 - uw) * scale, (v as f64 - vw) * scale);
             let displacement = camera0.rotation * Vector3::new(dx, dy, 0.0);
             let view = camera0.rotation * Vector3::z();
-            let Some(q) = crate::scan::camera_ik(
-                &sim.description,
+            let Ok(q) = crate::scan::camera_ik(
+                &sim.kinematics,
                 camera0.translation.vector + displacement,
                 view,
             ) else {

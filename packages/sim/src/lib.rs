@@ -44,6 +44,8 @@ const RAY_GROUPS: [u8; 6] = [1, 0, 1, 1, 1, 0];
 pub struct Sim {
     pub world: World,
     pub description: RobotDescription,
+    /// The arm's IK on the same description (the one IK of the stack).
+    pub kinematics: kinematics::Kinematics,
     pub placement: RobotPlacement,
     model: Arc<MjModel>,
     data: MjData<Arc<MjModel>>,
@@ -103,9 +105,12 @@ impl Sim {
             })
             .collect();
         let data = MjData::new(Arc::clone(&model));
+        let kinematics = kinematics::Kinematics::new(description.clone())
+            .map_err(|e| SimError::Robot(e.to_string()))?;
         let mut sim = Sim {
             world,
             description,
+            kinematics,
             placement,
             model,
             data,
@@ -256,7 +261,7 @@ impl Sim {
             .vector
             .y;
         let camera = Vector3::new(p.x, p.y, p.z + above) - dir * rho;
-        scan::camera_ik(&self.description, camera, dir)
+        scan::camera_ik(&self.kinematics, camera, dir).ok()
     }
 
     /// Ray distance into the scene (robot excluded), for tools and tests.
