@@ -1,0 +1,122 @@
+//! The committed accuracy model through ONNX Runtime: the gradient output against finite
+//! differences of the accuracy output, shapes, and clear errors for bad models and inputs.
+
+use std::path::PathBuf;
+
+use servoing::{AccuracyModel, OnnxAccuracyModel, ServoError, VIEW_SIDE, View};
+
+fn model_path() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/accuracy/accuracy.onnx")
+}
+
+/// A deterministic view: a red disc (a berry) with a bright bar (the strip) on dark leaves.
+fn view(shift: i32) -> View {
+    let s = VIEW_SIDE as i32;
+    let mut rgb = Vec::with_capacity((s * s * 3) as usize);
+    for y in 0..s {
+        for x in 0..s {
+            let (dx, dy) = (x - s / 2 - shift, y - s / 2);
+            let px = if (dy.abs() < 3) && dx.abs() < 28 {
+                [230, 210, 190]
+            } else if dx * dx + dy * dy < 30 * 30 {
+                [170, 25, 30]
+            } else {
+                [30, 60 + ((x * 7 + y * 3) % 20) as u8, 25]
+            };
+            rgb.extend_from_slice(&px);
+        }
+    }
+    View::new(VIEW_SIDE, rgb).unwrap()
+}
+
+#[test]
+fn gradient_matches_finite_differences() {
+    let mut model = OnnxAccuracyModel::load(model_path(), 1).unwrap();
+    assert_eq!(model.side(), VIEW_SIDE);
+    let h = 1e-4; // metres (0.01 cm in the graph's unit): float32 resolves it well
+    let mut checked = 0;
+    let mut largest: f64 = 0.0;
+    for (shift, d) in [
+        (0, [0.0, 0.0]),
+        (8, [0.004, -0.003]),
+        (-12, [-0.01, 0.012]),
+        (4, [0.02, 0.025]),
+    ] {
+        let v = view(shift);
+        let at = |m: &mut OnnxAccuracyModel, d: [f64; 2]| m.predict(&v, &[d]).unwrap()[0];
+        let p = at(&mut model, d);
+        assert!((0.0..=1.0).contains(&p.accuracy), "{p:?}");
+        for axis in 0..2 {
+            let (mut a, mut b) = (d, d);
+            a[axis] += h;
+            b[axis] -= h;
+            let fd = (at(&mut model, a).accuracy - at(&mut model, b).accuracy) / (2.0 * h);
+            let g = p.gradient[axis];
+            largest = largest.max(g.abs());
+            // Per metre; float32 central differences are good to ~1e-2 here.
+            assert!(
+                (fd - g).abs() <= 0.02 + 0.02 * g.abs(),
+                "axis {axis} at {d:?} shift {shift}: analytic {g} vs finite difference {fd}"
+            );
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 8);
+    // Not a flat model: the comparison above is of real slopes.
+    assert!(largest > 0.5, "largest gradient {largest} per metre");
+}
+
+#[test]
+fn batches_agree_with_single_predictions() {
+    let mut model = OnnxAccuracyModel::load(model_path(), 1).unwrap();
+    let v = view(3);
+    let ds = [[0.0, 0.0], [0.01, 0.0], [0.0, -0.02], [-0.03, 0.035]];
+    let batch = model.predict(&v, &ds).unwrap();
+    assert_eq!(batch.len(), 4);
+    for (d, b) in ds.iter().zip(&batch) {
+        let one = model.predict(&v, &[*d]).unwrap()[0];
+        assert!((one.accuracy - b.accuracy).abs() < 1e-5);
+        assert!((one.gradient[0] - b.gradient[0]).abs() < 1e-3);
+    }
+    assert!(model.predict(&v, &[]).unwrap().is_empty());
+}
+
+#[test]
+fn bad_inputs_are_errors_and_the_model_keeps_working() {
+    let mut model = OnnxAccuracyModel::load(model_path(), 1).unwrap();
+    let small = View::new(8, vec![0; 8 * 8 * 3]).unwrap();
+    assert!(
+        matches!(model.predict(&small, &[[0.0, 0.0]]), Err(ServoError::Model(m)) if m.contains("96"))
+    );
+    assert!(matches!(
+        model.predict(&view(0), &[[f64::NAN, 0.0]]),
+        Err(ServoError::Model(_))
+    ));
+    assert!(model.predict(&view(0), &[[0.0, 0.0]]).is_ok());
+}
+
+#[test]
+fn missing_corrupt_and_wrong_models_fail_with_the_path() {
+    let dir = std::env::temp_dir().join(format!("servoing-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let missing = dir.join("nope.onnx");
+    let e = OnnxAccuracyModel::load(&missing, 1)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("nope.onnx") && e.contains("not found"), "{e}");
+    let corrupt = dir.join("corrupt.onnx");
+    std::fs::write(&corrupt, b"this is not a protobuf").unwrap();
+    let e = OnnxAccuracyModel::load(&corrupt, 1)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("corrupt.onnx"), "{e}");
+    // A cut-off download of the real model.
+    let truncated = dir.join("truncated.onnx");
+    let bytes = std::fs::read(model_path()).unwrap();
+    std::fs::write(&truncated, &bytes[..bytes.len() / 3]).unwrap();
+    let e = OnnxAccuracyModel::load(&truncated, 1)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("truncated.onnx"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
