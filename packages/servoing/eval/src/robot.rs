@@ -1,0 +1,271 @@
+//! The simulator as a [`servoing::Robot`]: camera moves through the arm's IK (teleported, as
+//! the thesis's evaluation scores poses, not trajectories), observations from a rendered
+//! frame with the D435's noise, widest regions from the segmentation as a perfect detector
+//! plus ContourMax-style widest row and the thesis's 4×4 depth average.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use servoing::{Observation, Result, Robot, ServoError, VIEW_SIDE, View, view_centre};
+use sim::render::Frame;
+use sim::world::BerryClass;
+use sim::{COLOR_OPTICAL_FRAME, Sim};
+
+/// Fewer visible pixels than this and a berry is not detected.
+const MIN_PIXELS: usize = 60;
+
+pub struct SimRobot {
+    pub sim: Sim,
+    base: Isometry3<f64>,
+    /// Camera pose (base frame) at the last approach: the offset plane's origin.
+    camera0: Isometry3<f64>,
+    intrinsics: camera::Intrinsics,
+    centre: (f64, f64),
+    rng: StdRng,
+    noise: bool,
+    pub last_frame: Option<Frame>,
+    pub moves: usize,
+}
+
+/// One detected berry: its id (the evaluation's bookkeeping, never used by the servoing) and
+/// its widest-region point (world frame).
+#[derive(Debug, Clone, Copy)]
+pub struct Detection {
+    pub berry: u32,
+    pub point: [f64; 3],
+}
+
+impl SimRobot {
+    pub fn new(sim: Sim, noise_seed: u64, noise: bool) -> anyhow::Result<SimRobot> {
+        let base = sim.frame_pose("base_link")?;
+        let camera0 = base.inverse() * sim.frame_pose(COLOR_OPTICAL_FRAME)?;
+        let below = sim
+            .description
+            .fixed_transform(COLOR_OPTICAL_FRAME, "projector_frame")
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .translation
+            .vector
+            .y;
+        let intrinsics = sim::intrinsics();
+        let centre = view_centre(
+            intrinsics.cx,
+            intrinsics.cy,
+            intrinsics.fy,
+            below,
+            servoing::RHO,
+        );
+        Ok(SimRobot {
+            sim,
+            base,
+            camera0,
+            intrinsics,
+            centre,
+            rng: StdRng::seed_from_u64(noise_seed),
+            noise,
+            last_frame: None,
+            moves: 0,
+        })
+    }
+
+    pub fn reseed(&mut self, seed: u64) {
+        self.rng = StdRng::seed_from_u64(seed);
+    }
+
+    /// Where the view crop is centred in the colour image.
+    pub fn view_centre(&self) -> (f64, f64) {
+        self.centre
+    }
+
+    pub fn intrinsics(&self) -> &camera::Intrinsics {
+        &self.intrinsics
+    }
+
+    /// Camera pose (base frame) at the last approach.
+    pub fn camera0(&self) -> Isometry3<f64> {
+        self.camera0
+    }
+
+    /// Render (with noise) and detect every ripe and unripe berry in view.
+    pub fn detect(&mut self) -> Result<(Vec<Detection>, View)> {
+        let mut frame = self
+            .sim
+            .render()
+            .map_err(|e| ServoError::Robot(e.to_string()))?;
+        if self.noise {
+            camera::add_color_noise(
+                &mut frame.rgb,
+                camera::THESIS_COLOR_NOISE_STD,
+                &mut self.rng,
+            );
+            camera::add_depth_noise(
+                &mut frame.depth,
+                &camera::DepthNoise::thesis_d435(),
+                &mut self.rng,
+            );
+        }
+        // The aligned depth topic is 16UC1 millimetres.
+        for d in &mut frame.depth {
+            *d = (*d * 1000.0).round() / 1000.0;
+        }
+        let camera = self
+            .sim
+            .frame_pose(COLOR_OPTICAL_FRAME)
+            .map_err(|e| ServoError::Robot(e.to_string()))?;
+        let owner = self.sim.berry_of_geom().to_vec();
+        let (w, h) = (frame.width, frame.height);
+        // Pixel rows' spans per berry id.
+        let mut spans: std::collections::BTreeMap<u32, (usize, Vec<(usize, usize)>)> =
+            Default::default();
+        for (i, g) in frame.geom.iter().enumerate() {
+            let Some(Some(id)) = (*g >= 0).then(|| owner[*g as usize]) else {
+                continue;
+            };
+            let e = spans
+                .entry(id)
+                .or_insert_with(|| (0, vec![(usize::MAX, 0); h]));
+            e.0 += 1;
+            let (u, v) = (i % w, i / w);
+            let row = &mut e.1[v];
+            row.0 = row.0.min(u);
+            row.1 = row.1.max(u);
+        }
+        let mut out = Vec::new();
+        for (id, (count, rows)) in spans {
+            let class = self
+                .sim
+                .world
+                .berries
+                .iter()
+                .find(|b| b.id == id)
+                .map(|b| b.class);
+            if count < MIN_PIXELS || class == Some(BerryClass::Affected) || class.is_none() {
+                continue;
+            }
+            // The widest row of the silhouette; its middle is the widest region's pixel.
+            let Some((v, (u0, u1))) = rows
+                .iter()
+                .enumerate()
+                .filter(|(_, r)| r.0 != usize::MAX)
+                .max_by_key(|(v, r)| (r.1 - r.0, usize::MAX - v))
+            else {
+                continue;
+            };
+            let u = (u0 + u1) / 2;
+            // Thesis §6.4: the mean depth of a 4×4 window at the point (its berry pixels only).
+            let mut sum = 0.0;
+            let mut n = 0;
+            for y in v.saturating_sub(2)..(v + 2).min(h) {
+                for x in u.saturating_sub(2)..(u + 2).min(w) {
+                    let g = frame.geom[y * w + x];
+                    let z = frame.depth[y * w + x] as f64;
+                    if g >= 0 && owner[g as usize] == Some(id) && z.is_finite() && z > 0.0 {
+                        sum += z;
+                        n += 1;
+                    }
+                }
+            }
+            if n == 0 {
+                continue;
+            }
+            let p = self
+                .intrinsics
+                .deproject(u as f64, v as f64, sum / n as f64);
+            let p = camera * Point3::new(p[0], p[1], p[2]);
+            out.push(Detection {
+                berry: id,
+                point: [p.x, p.y, p.z],
+            });
+        }
+        let view = View::crop(&frame.rgb, w as u32, h as u32, self.centre, VIEW_SIDE)?;
+        self.last_frame = Some(frame);
+        Ok((out, view))
+    }
+
+    fn go(&mut self, q: [f64; 5]) {
+        self.sim.set_arm_positions(&q);
+        self.moves += 1;
+    }
+
+    /// The joint positions now.
+    pub fn joints(&self) -> [f64; 5] {
+        self.sim.arm_positions()
+    }
+
+    /// Back to saved joints and approach origin.
+    pub fn restore(&mut self, q: [f64; 5], camera0: Isometry3<f64>) {
+        self.go(q);
+        self.camera0 = camera0;
+    }
+
+    /// Sensor accuracy at the current pose (the spectrometer's own reading: ground truth).
+    pub fn accuracy(&mut self) -> anyhow::Result<f64> {
+        Ok(self.sim.spectrometer_reading()?.accuracy)
+    }
+
+    /// Offset without the trait's bookkeeping, for the ground-truth scan.
+    pub fn try_offset(&mut self, offset: [f64; 2]) -> bool {
+        self.offset(offset).is_ok()
+    }
+
+    /// Signed distance from the spectrometer's front face to `point` (world) along its axis,
+    /// minus the 20 cm working distance.
+    pub fn distance_offset(&self, point: [f64; 3]) -> anyhow::Result<f64> {
+        let front = self.sim.frame_pose("projector_frame")?;
+        let p = front.inverse() * Point3::new(point[0], point[1], point[2]);
+        Ok(p.z - 0.20)
+    }
+
+    /// Table 6.6's achieved offset: the rendered scene's distance from the spectrometer's
+    /// front face along the strip of light's axis (which PBVS puts on the widest region),
+    /// minus the 20 cm working distance; `None` when that ray hits nothing within 0.5 m.
+    pub fn measured_offset(&mut self) -> anyhow::Result<Option<f64>> {
+        let front = self.sim.frame_pose("projector_frame")?;
+        let dir = front.rotation * Vector3::z();
+        Ok(self
+            .sim
+            .cast_ray(Point3::from(front.translation.vector), dir, 0.5)
+            .map(|d| d - 0.20))
+    }
+}
+
+impl Robot for SimRobot {
+    fn approach(&mut self, target: [f64; 3], rho: f64) -> Result<()> {
+        let q = self.sim.facing(target, rho).ok_or_else(|| {
+            ServoError::Unreachable(format!(
+                "no joint configuration within the limits faces ({:.3}, {:.3}, {:.3}) from {rho:.2} m",
+                target[0], target[1], target[2]
+            ))
+        })?;
+        self.go(q);
+        self.camera0 = self.base.inverse()
+            * self
+                .sim
+                .frame_pose(COLOR_OPTICAL_FRAME)
+                .map_err(|e| ServoError::Robot(e.to_string()))?;
+        Ok(())
+    }
+
+    fn offset(&mut self, offset: [f64; 2]) -> Result<()> {
+        let r = self.camera0.rotation;
+        let position =
+            self.camera0.translation.vector + r * Vector3::new(offset[0], offset[1], 0.0);
+        let q = sim::scan::camera_ik(&self.sim.kinematics, position, r * Vector3::z()).map_err(
+            |e| {
+                ServoError::Unreachable(format!(
+                    "camera at offset ({:.3}, {:.3}) m: {e}",
+                    offset[0], offset[1]
+                ))
+            },
+        )?;
+        self.go(q);
+        Ok(())
+    }
+
+    fn observe(&mut self) -> Result<Observation> {
+        let (detections, view) = self.detect()?;
+        Ok(Observation {
+            berries: detections.iter().map(|d| d.point).collect(),
+            view: Some(view),
+        })
+    }
+}
