@@ -71,62 +71,6 @@ pub fn header_stamp_ns(cdr: &[u8]) -> Option<i64> {
     Some(i64::from(sec) * 1_000_000_000 + i64::from(nanosec))
 }
 
-/// The `.mcap` files of a rosbag2 directory (or the file itself).
-pub fn mcap_files(path: &Path) -> Result<Vec<PathBuf>, DriverError> {
-    let bag_err = |message: String| DriverError::Bag {
-        path: path.to_owned(),
-        message,
-    };
-    if path.is_file() {
-        return Ok(vec![path.to_owned()]);
-    }
-    if !path.is_dir() {
-        return Err(DriverError::MissingSource(path.to_owned()));
-    }
-    let metadata = path.join("metadata.yaml");
-    if metadata.is_file() {
-        let text = std::fs::read_to_string(&metadata).map_err(|e| bag_err(e.to_string()))?;
-        let doc: serde_yaml::Value =
-            serde_yaml::from_str(&text).map_err(|e| bag_err(format!("metadata.yaml: {e}")))?;
-        let info = &doc["rosbag2_bagfile_information"];
-        if let Some(storage) = info["storage_identifier"].as_str()
-            && storage != "mcap"
-        {
-            return Err(bag_err(format!(
-                "storage {storage:?}: only MCAP bags are read (ros2 bag convert to mcap first)"
-            )));
-        }
-        let files: Vec<PathBuf> = info["relative_file_paths"]
-            .as_sequence()
-            .map(|s| {
-                s.iter()
-                    .filter_map(|v| v.as_str())
-                    .map(|f| path.join(f))
-                    .collect()
-            })
-            .unwrap_or_default();
-        if files.is_empty() {
-            return Err(bag_err("metadata.yaml lists no relative_file_paths".into()));
-        }
-        if let Some(missing) = files.iter().find(|f| !f.is_file()) {
-            return Err(bag_err(format!("{} is missing", missing.display())));
-        }
-        return Ok(files);
-    }
-    let mut files: Vec<PathBuf> = std::fs::read_dir(path)
-        .map_err(|e| bag_err(e.to_string()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().and_then(|e| e.to_str()) == Some("mcap"))
-        .collect();
-    files.sort();
-    if files.is_empty() {
-        return Err(bag_err(
-            "neither metadata.yaml nor .mcap files: not a rosbag2 MCAP directory".into(),
-        ));
-    }
-    Ok(files)
-}
-
 impl BagSource {
     pub fn open(
         path: &Path,
@@ -134,80 +78,66 @@ impl BagSource {
         streams: Streams,
         info_override: Option<CameraInfo>,
     ) -> Result<BagSource, DriverError> {
-        let files = mcap_files(path)?;
+        let bag_err = |message: String| DriverError::Bag {
+            path: path.to_owned(),
+            message,
+        };
+        let reader = bag::BagReader::open(path).map_err(|e| bag_err(e.to_string()))?;
+        let present: Vec<String> = [&topics.color, &topics.depth, &topics.camera_info]
+            .into_iter()
+            .filter(|t| reader.topics().iter().any(|r| r.topic_metadata.name == **t))
+            .cloned()
+            .collect();
         let mut warnings = Vec::new();
         let (mut color, mut depth, mut infos) = (Vec::new(), Vec::new(), Vec::new());
         let mut wrong_type: BTreeMap<String, String> = BTreeMap::new();
         let mut undecodable: BTreeMap<String, usize> = BTreeMap::new();
-        for file in &files {
-            let buf = std::fs::read(file).map_err(|e| DriverError::Bag {
-                path: file.clone(),
-                message: e.to_string(),
-            })?;
-            if !buf.starts_with(mcap::MAGIC) {
-                return Err(DriverError::Bag {
-                    path: file.clone(),
-                    message: "not an MCAP file (no MCAP magic)".into(),
-                });
+        let filter = bag::ReadFilter {
+            topics: Some(present),
+            ..Default::default()
+        };
+        let messages = reader
+            .messages(&filter)
+            .map_err(|e| bag_err(e.to_string()))?;
+        for message in messages {
+            let message = match message {
+                Ok(m) => m,
+                Err(e) => {
+                    // What was read before a damaged chunk still plays.
+                    warnings.push(format!("read stopped: {e}"));
+                    break;
+                }
+            };
+            let topic = &*message.topic;
+            let image = topic == topics.color || topic == topics.depth;
+            let want = if image { IMAGE_TYPE } else { CAMERA_INFO_TYPE };
+            if &*message.type_name != want {
+                wrong_type.insert(topic.to_owned(), message.type_name.to_string());
+                continue;
             }
-            let stream = mcap::MessageStream::new(&buf).map_err(|e| DriverError::Bag {
-                path: file.clone(),
-                message: format!("not an MCAP file: {e}"),
-            })?;
-            for message in stream {
-                let message = match message {
-                    Ok(m) => m,
-                    Err(e) => {
-                        // A recording cut short (the recorder was killed) still plays up to there.
-                        warnings.push(format!("{}: read stopped: {e}", file.display()));
-                        break;
-                    }
-                };
-                let topic = message.channel.topic.as_str();
-                let want = if topic == topics.color || topic == topics.depth {
-                    IMAGE_TYPE
-                } else if topic == topics.camera_info {
-                    CAMERA_INFO_TYPE
-                } else {
-                    continue;
-                };
-                let schema = message
-                    .channel
-                    .schema
-                    .as_ref()
-                    .map(|s| s.name.as_str())
-                    .unwrap_or("(no schema)");
-                if schema != want || message.channel.message_encoding != "cdr" {
-                    wrong_type.insert(
-                        topic.to_owned(),
-                        format!("{schema} in {}", message.channel.message_encoding),
-                    );
-                    continue;
+            let Some(stamp_ns) = header_stamp_ns(&message.data) else {
+                *undecodable.entry(topic.to_owned()).or_default() += 1;
+                continue;
+            };
+            let raw = Raw {
+                log_time: message.log_time,
+                stamp_ns,
+                cdr: message.data,
+            };
+            if !image {
+                match interfaces::cdr::from_bytes::<CameraInfo>(&raw.cdr) {
+                    Ok(info) => infos.push((raw.log_time, info)),
+                    Err(_) => *undecodable.entry(topic.to_owned()).or_default() += 1,
                 }
-                let Some(stamp_ns) = header_stamp_ns(&message.data) else {
-                    *undecodable.entry(topic.to_owned()).or_default() += 1;
-                    continue;
-                };
-                let raw = Raw {
-                    log_time: message.log_time,
-                    stamp_ns,
-                    cdr: message.data.into_owned(),
-                };
-                if topic == topics.camera_info {
-                    match interfaces::cdr::from_bytes::<CameraInfo>(&raw.cdr) {
-                        Ok(info) => infos.push((raw.log_time, info)),
-                        Err(_) => *undecodable.entry(topic.to_owned()).or_default() += 1,
-                    }
-                } else if topic == topics.color {
-                    color.push(raw);
-                } else {
-                    depth.push(raw);
-                }
+            } else if topic == topics.color {
+                color.push(raw);
+            } else {
+                depth.push(raw);
             }
         }
         for (topic, found) in &wrong_type {
             warnings.push(format!(
-                "{topic} is {found}, expected {} in cdr: ignored",
+                "{topic} is {found}, expected {}: ignored",
                 if *topic == topics.camera_info {
                     CAMERA_INFO_TYPE
                 } else {
@@ -226,10 +156,6 @@ impl BagSource {
             } else {
                 format!(" ({})", warnings.join("; "))
             }
-        };
-        let bag_err = |message: String| DriverError::Bag {
-            path: path.to_owned(),
-            message,
         };
         if streams.color && color.is_empty() {
             return Err(bag_err(format!(
