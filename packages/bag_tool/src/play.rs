@@ -137,7 +137,7 @@ pub fn run(args: PlayArgs, ros_argv: Vec<String>) -> anyhow::Result<()> {
             .with_context(|| format!("{name}: '{ty}' is not a ROS type name"))?;
         let out = remaps.get(name).cloned().unwrap_or_else(|| name.clone());
         let qos = playback_qos(t);
-        let p = RawPublisher::new(node.context(), &out, &dds_type, &qos)?;
+        let p = RawPublisher::new(node.context(), &out, &dds_type, &qos)?.block_when_full(true);
         eprintln!(
             "bag: {name}{} [{ty}] ({}, {})",
             if out != *name {

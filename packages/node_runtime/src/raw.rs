@@ -11,7 +11,10 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use ros2_client::Context;
 use rustdds::no_key::{DataWriter, SimpleDataReader};
 use rustdds::policy;
-use rustdds::{QosPolicies, QosPolicyBuilder, RTPSEntity, Timestamp, TopicKind, bytes::Bytes};
+use rustdds::{
+    QosPolicies, QosPolicyBuilder, RTPSEntity, Timestamp, TopicKind, WriteOptionsBuilder,
+    bytes::Bytes,
+};
 
 use crate::RuntimeError;
 use crate::service::{RawAdapter, RawPayload};
@@ -192,6 +195,7 @@ fn dds_topic(
 pub struct RawPublisher {
     topic: String,
     writer: DataWriter<RawPayload, RawAdapter>,
+    may_block: bool,
 }
 
 impl RawPublisher {
@@ -212,7 +216,16 @@ impl RawPublisher {
         Ok(RawPublisher {
             topic: topic.to_owned(),
             writer,
+            may_block: false,
         })
+    }
+
+    /// Best-effort samples wait for room in the send socket instead of being dropped when
+    /// it is full (rustdds drops them by default, as DDS allows). Reliable writers always
+    /// wait. A player wants this: what it drops itself is lost for every reader.
+    pub fn block_when_full(mut self, may_block: bool) -> Self {
+        self.may_block = may_block;
+        self
     }
 
     pub fn topic(&self) -> &str {
@@ -223,14 +236,19 @@ impl RawPublisher {
     /// rmw writes on the hosts we run on).
     pub fn publish(&self, cdr: &[u8]) -> Result<(), RuntimeError> {
         let body = little_endian_body(cdr)?;
+        let options = WriteOptionsBuilder::new()
+            .source_timestamp(Timestamp::now())
+            .best_effort_may_block(self.may_block)
+            .build();
         self.writer
-            .write(
+            .write_with_options(
                 RawPayload {
                     bytes: Bytes::copy_from_slice(body),
                     little_endian: true,
                 },
-                Some(Timestamp::now()),
+                options,
             )
+            .map(|_| ())
             .map_err(|e| RuntimeError::Dds(format!("publish on {}: {e:?}", self.topic)))
     }
 }

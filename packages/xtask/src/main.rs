@@ -64,6 +64,12 @@ enum Bench {
         #[arg(long, default_value_t = 60)]
         seconds: u32,
     },
+    /// No-loss recording: 2 × 30 Hz 640×480 streams plus the stack's other topics through
+    /// `bag record`; published vs recorded counts per topic.
+    Bag {
+        #[arg(long, default_value_t = 60)]
+        seconds: u32,
+    },
 }
 
 fn root() -> PathBuf {
@@ -298,6 +304,15 @@ fn bench_transport(seconds: u32) -> Result<()> {
         ))
 }
 
+fn bench_bag(seconds: u32) -> Result<()> {
+    let root = root();
+    setup()?;
+    run(cargo(&root).args(["build", "--release", "-p", "bag_tool", "--bins"]))?;
+    run(Command::new(root.join("target/release/bag_bench"))
+        .current_dir(&root)
+        .args(["--seconds", &seconds.to_string()]))
+}
+
 fn main() -> std::process::ExitCode {
     let outcome = match Cli::parse().task {
         Task::Setup => setup(),
@@ -306,6 +321,9 @@ fn main() -> std::process::ExitCode {
         Task::Bench {
             which: Bench::Transport { seconds },
         } => bench_transport(seconds),
+        Task::Bench {
+            which: Bench::Bag { seconds },
+        } => bench_bag(seconds),
     };
     match outcome {
         Ok(()) => std::process::ExitCode::SUCCESS,
