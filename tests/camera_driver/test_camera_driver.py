@@ -570,3 +570,73 @@ def test_loop_false_plays_once_and_keeps_serving(tmp_path):
         assert node.proc.poll() is None, node.context()
     finally:
         assert node.stop() == 0, node.context()
+
+
+# ---------------------------------------------------------------------------------------------
+# 5. a rosbag2 MCAP recording written by the independent `rosbags` library
+
+def write_rosbags_bag(path: Path, n: int, w: int, h: int):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    Image, CameraInfo = ts.types["sensor_msgs/msg/Image"], ts.types["sensor_msgs/msg/CameraInfo"]
+    Header, Time = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
+    RoI = ts.types["sensor_msgs/msg/RegionOfInterest"]
+    t0 = 1_700_000_000_000_000_000
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as bag:
+        conns = {k: bag.add_connection(topic, ty.__msgtype__, typestore=ts) for k, topic, ty in [
+            ("c", f"{CAM}/color/image_raw", Image), ("d", f"{CAM}/aligned_depth_to_color/image_raw", Image),
+            ("i", f"{CAM}/color/camera_info", CameraInfo)]}
+        for i in range(n):
+            t = t0 + i * 50_000_000                      # 20 Hz recording
+            hdr = Header(stamp=Time(sec=t // 10**9, nanosec=t % 10**9), frame_id=OPTICAL)
+            info = CameraInfo(header=hdr, height=h, width=w, distortion_model="plumb_bob",
+                              d=np.zeros(5), k=np.array([FX, 0, CX, 0, FY, CY, 0, 0, 1.0]),
+                              r=np.eye(3).ravel(), p=np.array([FX, 0, CX, 0, 0, FY, CY, 0, 0, 0, 1, 0.0]),
+                              binning_x=0, binning_y=0,
+                              roi=RoI(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False))
+            col = Image(header=hdr, height=h, width=w, encoding="rgb8", is_bigendian=0, step=3 * w,
+                        data=colour_of(i, w, h).ravel())
+            dep = Image(header=hdr, height=h, width=w, encoding="16UC1", is_bigendian=0, step=2 * w,
+                        data=depth_of(i, w, h).astype("<u2").view(np.uint8).ravel())
+            bag.write(conns["i"], t, ts.serialize_cdr(info, CameraInfo.__msgtype__))
+            bag.write(conns["c"], t, ts.serialize_cdr(col, Image.__msgtype__))
+            bag.write(conns["d"], t + 1_000_000, ts.serialize_cdr(dep, Image.__msgtype__))
+
+
+def test_rosbag2_source(tmp_path):
+    w, h = 80, 60
+    bag = tmp_path / "rec"
+    write_rosbags_bag(bag, 6, w, h)
+    dom = R.random_domain_id(201, 230)
+    node = start(bag, dom, tmp_path / "bag.log", w=w, h=h)
+    try:
+        with R.Peer(domain_id=dom, node_name="bag_peer") as p:
+            color = p.subscribe(f"{CAM}/color/image_raw", T.Image, QOS_SENSOR)
+            depth = p.subscribe(f"{CAM}/aligned_depth_to_color/image_raw", T.Image, QOS_SENSOR)
+            info = p.subscribe(f"{CAM}/color/camera_info", T.CameraInfo, QOS_RELIABLE)
+            try:
+                color.wait(1, STARTUP_TIMEOUT, what="colour from the bag")
+            except R.PeerTimeout as e:
+                pytest.fail(f"{e}{node.context()}")
+            got = {"c": [], "d": [], "i": []}
+            end = time.monotonic() + 2.0
+            while time.monotonic() < end:
+                got["c"] += color.take()
+                got["d"] += depth.take()
+                got["i"] += info.take()
+                time.sleep(0.002)
+        # Paced by the recording's log times: 20 Hz.
+        stamps = sorted(secs(m.header) for m in got["c"])
+        assert np.median(np.diff(stamps)) == pytest.approx(0.05, rel=0.15), stamps
+        by_stamp = {stamp_of(m.header): frame_of_colour(m) for m in got["c"]}
+        for m in got["c"]:
+            assert np.array_equal(np.frombuffer(m.data, np.uint8).reshape(h, w, 3), colour_of(frame_of_colour(m), w, h))
+        same = [m for m in got["d"] if stamp_of(m.header) in by_stamp]
+        assert same, "no depth with a colour image's stamp"
+        for m in same:
+            assert by_stamp[stamp_of(m.header)] == frame_of_depth(m)
+        assert got["i"] and np.allclose(got["i"][0].k, [FX, 0, CX, 0, FY, CY, 0, 0, 1])
+        assert "rosbag2" in node.text() and "6 frames" in node.text(), node.context()
+    finally:
+        assert node.stop() == 0, node.context()
