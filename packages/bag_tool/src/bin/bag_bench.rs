@@ -5,7 +5,11 @@
 //! `bag record` process records them, and the published and recorded counts per topic are
 //! printed. They must be equal: the bench exits non-zero when they are not.
 //!
-//! `bag_bench [--seconds S] [--out DIR] [--keep]`
+//! `bag_bench [--seconds S] [--out DIR] [--keep] [--typed]`
+//!
+//! By default the streams go out through raw writers that wait for room in the send socket;
+//! `--typed` uses ros2-client's typed publishers as the nodes do, whose best-effort samples
+//! rustdds drops when the socket is full (DDS allows it): /clock right after a frame suffers.
 
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
@@ -22,17 +26,27 @@ use interfaces::sensor_msgs::msg::{CameraInfo, Image, JointState};
 use interfaces::strawberry_interfaces::msg::{SpectrometerReading, StrawberryDetectionArray};
 use interfaces::tf2_msgs::msg::TFMessage;
 use interfaces::{RosMessage, Sample};
+use node_runtime::raw::{RawPublisher, RawQos};
 use node_runtime::{NoParams, Node, Publisher, QosClass};
+use ros2_client::qos::{Durability, History, Reliability};
 
 const COLOR: &str = "/camera/camera/color/image_raw";
 const DEPTH: &str = "/camera/camera/aligned_depth_to_color/image_raw";
 const COLOR_INFO: &str = "/camera/camera/color/camera_info";
 const DEPTH_INFO: &str = "/camera/camera/aligned_depth_to_color/camera_info";
 
+/// How a stream is published: ros2-client's typed publisher (what the nodes use), or
+/// serialized and handed to a raw writer that waits for socket room instead of dropping
+/// best-effort samples (`--typed` picks the first).
+enum Out<T: RosMessage> {
+    Typed(Publisher<T>),
+    Raw(RawPublisher),
+}
+
 struct Stream<T: RosMessage> {
     topic: &'static str,
     hz: f64,
-    publisher: Publisher<T>,
+    publisher: Out<T>,
     make: Box<dyn FnMut(u64, Time) -> T>,
     next: Instant,
     sent: u64,
@@ -53,9 +67,16 @@ impl<T: RosMessage> Tick for Stream<T> {
         }
         self.next += Duration::from_secs_f64(1.0 / self.hz);
         let msg = (self.make)(self.sent, stamp);
-        match self.publisher.publish(msg) {
-            Ok(()) => self.sent += 1,
-            Err(_) => self.failed += 1,
+        let ok = match &self.publisher {
+            Out::Typed(p) => p.publish(msg).is_ok(),
+            Out::Raw(p) => interfaces::cdr::to_vec(&msg)
+                .ok()
+                .is_some_and(|b| p.publish(&b).is_ok()),
+        };
+        if ok {
+            self.sent += 1;
+        } else {
+            self.failed += 1;
         }
         true
     }
@@ -72,15 +93,32 @@ impl<T: RosMessage> Tick for Stream<T> {
 
 fn stream<T: RosMessage>(
     node: &mut Node<NoParams>,
+    typed: bool,
     topic: &'static str,
     qos: QosClass,
     hz: f64,
     make: impl FnMut(u64, Time) -> T + 'static,
 ) -> anyhow::Result<Box<dyn Tick>> {
+    let publisher = if typed {
+        Out::Typed(node.publisher::<T>(topic, qos)?)
+    } else {
+        let p = qos.profile();
+        let raw = RawQos::new(
+            matches!(p.reliability, Reliability::Reliable { .. }),
+            matches!(p.durability, Durability::TransientLocal),
+            match p.history {
+                History::KeepLast { depth } => Some(depth),
+                History::KeepAll => None,
+            },
+        );
+        Out::Raw(
+            RawPublisher::new(node.context(), topic, T::DDS_TYPE_NAME, &raw)?.block_when_full(true),
+        )
+    };
     Ok(Box::new(Stream {
         topic,
         hz,
-        publisher: node.publisher::<T>(topic, qos)?,
+        publisher,
         make: Box::new(make),
         next: Instant::now(),
         sent: 0,
@@ -112,14 +150,18 @@ fn main() -> anyhow::Result<()> {
     let mut seconds = 60.0f64;
     let mut out: Option<PathBuf> = None;
     let mut keep = false;
+    let mut typed = false;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
             "--seconds" => seconds = args.next().context("--seconds needs a value")?.parse()?,
             "--out" => out = Some(args.next().context("--out needs a value")?.into()),
             "--keep" => keep = true,
+            "--typed" => typed = true,
             other => {
-                bail!("unknown argument {other} (bag_bench [--seconds S] [--out DIR] [--keep])")
+                bail!(
+                    "unknown argument {other} (bag_bench [--seconds S] [--out DIR] [--keep] [--typed])"
+                )
             }
         }
     }
@@ -160,8 +202,13 @@ fn main() -> anyhow::Result<()> {
         ..Default::default()
     };
     let mut streams: Vec<Box<dyn Tick>> = vec![
-        stream(&mut node, COLOR, QosClass::SensorData, 30.0, |i, stamp| {
-            Image {
+        stream(
+            &mut node,
+            typed,
+            COLOR,
+            QosClass::SensorData,
+            30.0,
+            |i, stamp| Image {
                 header: header(stamp, "camera_color_optical_frame"),
                 height: 480,
                 width: 640,
@@ -169,10 +216,15 @@ fn main() -> anyhow::Result<()> {
                 is_bigendian: 0,
                 step: 640 * 3,
                 data: pixels(640 * 480 * 3, i),
-            }
-        })?,
-        stream(&mut node, DEPTH, QosClass::SensorData, 30.0, |i, stamp| {
-            Image {
+            },
+        )?,
+        stream(
+            &mut node,
+            typed,
+            DEPTH,
+            QosClass::SensorData,
+            30.0,
+            |i, stamp| Image {
                 header: header(stamp, "camera_color_optical_frame"),
                 height: 480,
                 width: 640,
@@ -180,10 +232,11 @@ fn main() -> anyhow::Result<()> {
                 is_bigendian: 0,
                 step: 640 * 2,
                 data: pixels(640 * 480 * 2, i + 1000),
-            }
-        })?,
+            },
+        )?,
         stream(
             &mut node,
+            typed,
             COLOR_INFO,
             QosClass::Reliable,
             30.0,
@@ -191,6 +244,7 @@ fn main() -> anyhow::Result<()> {
         )?,
         stream(
             &mut node,
+            typed,
             DEPTH_INFO,
             QosClass::Reliable,
             30.0,
@@ -198,6 +252,7 @@ fn main() -> anyhow::Result<()> {
         )?,
         stream(
             &mut node,
+            typed,
             "/joint_states",
             QosClass::Reliable,
             50.0,
@@ -209,17 +264,20 @@ fn main() -> anyhow::Result<()> {
                 effort: vec![],
             },
         )?,
-        stream(&mut node, "/tf", QosClass::Tf, 50.0, |i, stamp| TFMessage {
-            transforms: (0..3)
-                .map(|k| {
-                    let mut t = TransformStamped::sample((i + k) as u32);
-                    t.header = header(stamp.clone(), "base_link");
-                    t
-                })
-                .collect(),
+        stream(&mut node, typed, "/tf", QosClass::Tf, 50.0, |i, stamp| {
+            TFMessage {
+                transforms: (0..3)
+                    .map(|k| {
+                        let mut t = TransformStamped::sample((i + k) as u32);
+                        t.header = header(stamp.clone(), "base_link");
+                        t
+                    })
+                    .collect(),
+            }
         })?,
         stream(
             &mut node,
+            typed,
             "/strawberry/detections",
             QosClass::Reliable,
             10.0,
@@ -231,6 +289,7 @@ fn main() -> anyhow::Result<()> {
         )?,
         stream(
             &mut node,
+            typed,
             "/spectrometer/reading",
             QosClass::Reliable,
             10.0,
@@ -240,9 +299,14 @@ fn main() -> anyhow::Result<()> {
                 r
             },
         )?,
-        stream(&mut node, "/clock", QosClass::Clock, 100.0, |_, stamp| {
-            Clock { clock: stamp }
-        })?,
+        stream(
+            &mut node,
+            typed,
+            "/clock",
+            QosClass::Clock,
+            100.0,
+            |_, stamp| Clock { clock: stamp },
+        )?,
     ];
     let tf_static = node.publisher::<TFMessage>("/tf_static", QosClass::Latched)?;
 
