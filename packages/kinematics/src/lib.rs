@@ -382,6 +382,12 @@ impl Kinematics {
         &self.geometry
     }
 
+    /// How far the strip projector's axis lies below the camera's optical centre (optical y,
+    /// metres): where the servoing view is centred.
+    pub fn projector_below_camera(&self) -> f64 {
+        self.projector_below_camera
+    }
+
     /// Lower and upper joint limits (rad), [`ARM_JOINTS`] order.
     pub fn limits(&self) -> (ArmJoints, ArmJoints) {
         (self.lower, self.upper)

@@ -1,0 +1,547 @@
+//! The node's ROS side: subscriptions, the `/inspect` server, the arm's trajectory client,
+//! and [`RosRobot`], the `servoing::Robot` the servoing loops drive.
+
+use std::cell::RefCell;
+use std::rc::Rc;
+use std::time::{Duration, Instant};
+
+use interfaces::control_msgs::action::{FollowJointTrajectory, FollowJointTrajectory_Goal};
+use interfaces::geometry_msgs::msg::{Point, Pose, PoseStamped, Quaternion};
+use interfaces::sensor_msgs::msg::{CameraInfo, Image, JointState};
+use interfaces::std_msgs::msg::Header;
+use interfaces::strawberry_interfaces::action::{
+    Inspect, Inspect_Feedback, Inspect_Goal, Inspect_Result,
+};
+use interfaces::strawberry_interfaces::msg::{SpectrometerReading, WidestRegionArray};
+use interfaces::trajectory_msgs::msg::{JointTrajectory, JointTrajectoryPoint};
+use kinematics::Kinematics;
+use nalgebra::Vector3;
+use node_runtime::{
+    ActionClient, ActionEvent, ActionServer, GoalId, GoalState, Node, QosClass, Subscription,
+};
+use robot_description::{ARM_JOINTS, ArmJoints};
+use servoing::{Observation, ServoError, VIEW_SIDE, View};
+
+use crate::Params;
+
+/// Timing parameters of moves and observations.
+#[derive(Debug, Clone, Copy)]
+pub struct Timing {
+    pub settle: f64,
+    pub observe_timeout: f64,
+    pub speed_fraction: f64,
+    pub move_timeout: f64,
+}
+
+/// A berry as perception reports it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Target {
+    pub track_id: i32,
+    pub class_id: u8,
+    /// Widest-region point, base_link.
+    pub point: [f64; 3],
+}
+
+pub struct Io {
+    node: Node<Params>,
+    kin: Kinematics,
+    timing: Timing,
+    inspect: ActionServer<Inspect>,
+    current: Option<GoalId>,
+    /// The running goal must stop (cancel or preemption).
+    stop: bool,
+    cancel_requested: bool,
+    queued: Option<(GoalId, Inspect_Goal)>,
+    arm: ActionClient<FollowJointTrajectory>,
+    regions: Subscription<WidestRegionArray>,
+    regions_latest: Option<(Instant, WidestRegionArray)>,
+    joints: Subscription<JointState>,
+    q: Option<ArmJoints>,
+    image: Subscription<Image>,
+    image_latest: Option<Image>,
+    info: Subscription<CameraInfo>,
+    info_latest: Option<CameraInfo>,
+    reading: Subscription<SpectrometerReading>,
+    reading_latest: Option<(Instant, SpectrometerReading)>,
+    bad_messages: u64,
+    rho: f64,
+}
+
+fn wait(seconds: f64) -> Duration {
+    Duration::from_secs_f64(seconds.max(0.0))
+}
+
+impl Io {
+    pub fn new(
+        mut node: Node<Params>,
+        kin: Kinematics,
+        timing: Timing,
+    ) -> Result<Self, node_runtime::RuntimeError> {
+        let inspect = node.action_server::<Inspect>("/inspect")?;
+        let arm = ActionClient::<FollowJointTrajectory>::new(
+            &mut node,
+            "/arm_controller/follow_joint_trajectory",
+        )?;
+        let regions = node.subscription("/strawberry/widest_regions", QosClass::Reliable)?;
+        let joints = node.subscription("/joint_states", QosClass::Reliable)?;
+        let image = node.subscription("/camera/camera/color/image_raw", QosClass::SensorData)?;
+        let info = node.subscription("/camera/camera/color/camera_info", QosClass::Reliable)?;
+        let reading = node.subscription("/spectrometer/reading", QosClass::Reliable)?;
+        let rho = node.params().get().rho;
+        Ok(Io {
+            node,
+            kin,
+            timing,
+            inspect,
+            current: None,
+            stop: false,
+            cancel_requested: false,
+            queued: None,
+            arm,
+            regions,
+            regions_latest: None,
+            joints,
+            q: None,
+            image,
+            image_latest: None,
+            info,
+            info_latest: None,
+            reading,
+            reading_latest: None,
+            bad_messages: 0,
+            rho,
+        })
+    }
+
+    pub fn ok(&self) -> bool {
+        self.node.ok()
+    }
+
+    pub fn now(&self) -> interfaces::builtin_interfaces::msg::Time {
+        self.node.now()
+    }
+
+    pub fn params(&self) -> Params {
+        self.node.params().get()
+    }
+
+    fn bad(&mut self, what: &str, e: impl std::fmt::Debug) {
+        self.bad_messages += 1;
+        tracing::warn!("undecodable {what} ({} so far): {e:?}", self.bad_messages);
+    }
+
+    /// Read every topic, serve `/inspect` requests, follow the arm's goals.
+    pub fn pump(&mut self) {
+        loop {
+            match self.regions.take() {
+                Ok(Some((m, _))) => self.regions_latest = Some((Instant::now(), m)),
+                Ok(None) => break,
+                Err(e) => self.bad("widest regions", e),
+            }
+        }
+        loop {
+            match self.joints.take() {
+                Ok(Some((m, _))) => {
+                    // Joint states may list joints in any order, or other joints too.
+                    let mut q = [0.0; 5];
+                    let mut found = 0;
+                    for (i, name) in ARM_JOINTS.iter().enumerate() {
+                        if let Some(k) = m.name.iter().position(|n| n == name)
+                            && let Some(p) = m.position.get(k)
+                        {
+                            q[i] = *p;
+                            found += 1;
+                        }
+                    }
+                    if found == 5 {
+                        self.q = Some(q);
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => self.bad("joint state", e),
+            }
+        }
+        loop {
+            match self.image.take() {
+                Ok(Some((m, _))) => self.image_latest = Some(m),
+                Ok(None) => break,
+                Err(e) => self.bad("image", e),
+            }
+        }
+        loop {
+            match self.info.take() {
+                Ok(Some((m, _))) => self.info_latest = Some(m),
+                Ok(None) => break,
+                Err(e) => self.bad("camera_info", e),
+            }
+        }
+        loop {
+            match self.reading.take() {
+                Ok(Some((m, _))) => self.reading_latest = Some((Instant::now(), m)),
+                Ok(None) => break,
+                Err(e) => self.bad("spectrometer reading", e),
+            }
+        }
+        if let Err(e) = self.arm.poll() {
+            tracing::warn!("arm client: {e}");
+        }
+        let now = self.node.now();
+        for event in self.inspect.poll(now.clone()) {
+            match event {
+                ActionEvent::Goal { id, goal } => {
+                    if let Some((old, _)) = self.queued.take() {
+                        // Two goals waiting: the newer wins.
+                        let _ = self.inspect.reject(&old, now.clone());
+                    }
+                    if self.current.is_some() {
+                        tracing::info!("new inspect goal: preempting the running one");
+                        self.stop = true;
+                    }
+                    self.queued = Some((id, goal));
+                }
+                ActionEvent::Cancel { id } => {
+                    if self.current == Some(id) {
+                        self.stop = true;
+                        self.cancel_requested = true;
+                    }
+                }
+            }
+        }
+        self.inspect.expire(16);
+    }
+
+    pub fn next_goal(&mut self) -> Option<(GoalId, Inspect_Goal)> {
+        if self.current.is_some() {
+            return None;
+        }
+        self.queued.take()
+    }
+
+    pub fn reject(&mut self, id: &GoalId) {
+        let now = self.node.now();
+        let _ = self.inspect.reject(id, now);
+    }
+
+    pub fn start(&mut self, id: &GoalId) {
+        let now = self.node.now();
+        if let Err(e) = self.inspect.accept(id, now) {
+            tracing::warn!("inspect accept: {e}");
+        }
+        self.current = Some(*id);
+        self.stop = false;
+        self.cancel_requested = false;
+    }
+
+    pub fn finish(&mut self, id: &GoalId, result: Inspect_Result) {
+        let r = if self.cancel_requested {
+            self.inspect.canceled(id, result)
+        } else if self.stop {
+            self.inspect.abort(id, result)
+        } else {
+            self.inspect.succeed(id, result)
+        };
+        if let Err(e) = r {
+            tracing::warn!("inspect result: {e}");
+        }
+        self.current = None;
+        self.stop = false;
+        self.cancel_requested = false;
+    }
+
+    pub fn stop_requested(&self) -> bool {
+        self.stop
+    }
+
+    pub fn publish_feedback(&self, feedback: Inspect_Feedback) {
+        if let Some(id) = self.current {
+            let _ = self.inspect.publish_feedback(&id, feedback);
+        }
+    }
+
+    pub fn camera_pose(&self) -> PoseStamped {
+        let header = Header {
+            stamp: self.node.now(),
+            frame_id: "base_link".into(),
+        };
+        let Some(q) = self.q else {
+            return PoseStamped {
+                header,
+                ..Default::default()
+            };
+        };
+        let pose = self.kin.camera_pose(&q);
+        let t = pose.translation.vector;
+        let r = pose.rotation.quaternion();
+        PoseStamped {
+            header,
+            pose: Pose {
+                position: Point {
+                    x: t.x,
+                    y: t.y,
+                    z: t.z,
+                },
+                orientation: Quaternion {
+                    x: r.i,
+                    y: r.j,
+                    z: r.k,
+                    w: r.w,
+                },
+            },
+        }
+    }
+
+    /// Spectrometer-front-to-berry distance minus d* at the current joints (Table 6.6).
+    pub fn distance_error(&self, target: &[f64; 3]) -> f64 {
+        self.q
+            .map(|q| {
+                self.kin
+                    .inspection_offset(&q, &Vector3::from(*target))
+                    .distance_error
+            })
+            .unwrap_or(f64::NAN)
+    }
+
+    /// Wait `seconds`, serving requests; false when a stop came.
+    fn idle(&mut self, seconds: f64) -> bool {
+        let until = Instant::now() + wait(seconds);
+        while Instant::now() < until {
+            self.pump();
+            if self.stop {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        true
+    }
+
+    /// A reading taken after the arm has settled.
+    pub fn fresh_reading(&mut self, settle: f64, timeout: f64) -> Option<SpectrometerReading> {
+        let after = Instant::now() + wait(settle);
+        let until = after + wait(timeout);
+        while Instant::now() < until {
+            self.pump();
+            if let Some((at, r)) = &self.reading_latest
+                && *at >= after
+            {
+                return Some(r.clone());
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        None
+    }
+
+    /// The berries of the first widest-region message to arrive from now (empty after
+    /// `timeout`): invalid regions and other frames are left out.
+    pub fn observe_now(&mut self, timeout: f64) -> Vec<Target> {
+        let after = Instant::now();
+        let until = after + wait(timeout);
+        while Instant::now() < until {
+            self.pump();
+            if let Some((at, m)) = &self.regions_latest
+                && *at >= after
+            {
+                return m
+                    .regions
+                    .iter()
+                    .filter(|r| r.valid)
+                    .filter(|r| {
+                        let frame = &r.point_base.header.frame_id;
+                        let ok = frame.is_empty() || frame == "base_link";
+                        if !ok {
+                            tracing::warn!(
+                                "widest region in frame {frame}, not base_link: skipped"
+                            );
+                        }
+                        ok
+                    })
+                    .map(|r| Target {
+                        track_id: r.track_id,
+                        class_id: r.class_id,
+                        point: [
+                            r.point_base.point.x,
+                            r.point_base.point.y,
+                            r.point_base.point.z,
+                        ],
+                    })
+                    .collect();
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        tracing::warn!("no widest regions within {timeout} s");
+        Vec::new()
+    }
+
+    /// The model's view around the spectrometer's aim in the latest colour image.
+    fn view(&self) -> Option<View> {
+        let (image, info) = (self.image_latest.as_ref()?, self.info_latest.as_ref()?);
+        let rgb: Vec<u8> = match image.encoding.as_str() {
+            "rgb8" => image.data.to_vec(),
+            "bgr8" => image
+                .data
+                .chunks_exact(3)
+                .flat_map(|p| [p[2], p[1], p[0]])
+                .collect(),
+            other => {
+                tracing::warn!("colour image encoding {other}: no view for the model");
+                return None;
+            }
+        };
+        let centre = servoing::view_centre(
+            info.k[2],
+            info.k[5],
+            info.k[4],
+            self.kin.projector_below_camera(),
+            self.rho,
+        );
+        View::crop(&rgb, image.width, image.height, centre, VIEW_SIDE).ok()
+    }
+
+    /// Move the arm to `q` and let it settle; a stop cancels the trajectory and waits for
+    /// the arm to hold.
+    pub fn move_to(&mut self, q: &ArmJoints) -> Result<(), ServoError> {
+        self.pump();
+        let q0 = self
+            .q
+            .ok_or_else(|| ServoError::Robot("no /joint_states from the arm".into()))?;
+        let joints = self.kin.description().arm_joints();
+        let duration = (0..5)
+            .map(|i| (q[i] - q0[i]).abs() / (joints[i].velocity * self.timing.speed_fraction))
+            .fold(0.3, f64::max);
+        let goal = FollowJointTrajectory_Goal {
+            trajectory: JointTrajectory {
+                joint_names: ARM_JOINTS.iter().map(|s| (*s).to_owned()).collect(),
+                points: vec![JointTrajectoryPoint {
+                    positions: q.to_vec(),
+                    velocities: vec![0.0; 5],
+                    time_from_start: trajectory::secs_to_duration(duration),
+                    ..Default::default()
+                }],
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let id = self
+            .arm
+            .send_goal(goal)
+            .map_err(|e| ServoError::Robot(e.to_string()))?;
+        let deadline = Instant::now() + wait(duration + self.timing.move_timeout);
+        loop {
+            self.pump();
+            if self.stop {
+                let _ = self.arm.cancel(&id);
+                let until = Instant::now() + Duration::from_secs(5);
+                while Instant::now() < until && !self.arm.state(&id).is_none_or(|s| s.is_terminal())
+                {
+                    self.pump();
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                self.arm.forget(&id);
+                return Err(ServoError::Cancelled);
+            }
+            match self.arm.state(&id) {
+                Some(GoalState::Done(4)) => break,
+                Some(GoalState::Done(status)) => {
+                    let why = self
+                        .arm
+                        .result(&id)
+                        .map(|(_, r)| r.error_string.clone())
+                        .unwrap_or_default();
+                    self.arm.forget(&id);
+                    return Err(ServoError::Robot(format!(
+                        "arm trajectory ended with status {status}: {why}"
+                    )));
+                }
+                Some(GoalState::Rejected) => {
+                    self.arm.forget(&id);
+                    return Err(ServoError::Robot(
+                        "the arm controller refused the move".into(),
+                    ));
+                }
+                Some(GoalState::TimedOut) | None => {
+                    self.arm.forget(&id);
+                    return Err(ServoError::Robot(
+                        "no answer from the arm controller".into(),
+                    ));
+                }
+                _ => {}
+            }
+            if Instant::now() > deadline {
+                let _ = self.arm.cancel(&id);
+                return Err(ServoError::Robot(format!(
+                    "the move did not finish within {:.1} s",
+                    duration + self.timing.move_timeout
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        self.arm.forget(&id);
+        if !self.idle(self.timing.settle) {
+            return Err(ServoError::Cancelled);
+        }
+        Ok(())
+    }
+}
+
+/// The servoing crate's robot over ROS: IK by `kinematics`, moves by FollowJointTrajectory.
+pub struct RosRobot {
+    io: Rc<RefCell<Io>>,
+    approach_q: Option<ArmJoints>,
+}
+
+impl RosRobot {
+    pub fn new(io: Rc<RefCell<Io>>) -> Self {
+        RosRobot {
+            io,
+            approach_q: None,
+        }
+    }
+}
+
+fn unreachable(e: kinematics::Error) -> ServoError {
+    ServoError::Unreachable(format!("{}: {e}", e.reason()))
+}
+
+impl servoing::Robot for RosRobot {
+    fn approach(&mut self, target: [f64; 3], rho: f64) -> servoing::Result<()> {
+        let mut io = self.io.borrow_mut();
+        io.pump();
+        let seed = io.q;
+        let q = io
+            .kin
+            .facing(&Vector3::from(target), rho, seed.as_ref())
+            .map_err(unreachable)?;
+        io.move_to(&q)?;
+        self.approach_q = Some(q);
+        Ok(())
+    }
+
+    fn offset(&mut self, offset: [f64; 2]) -> servoing::Result<()> {
+        let base = self
+            .approach_q
+            .ok_or_else(|| ServoError::Robot("offset before any approach".into()))?;
+        let mut io = self.io.borrow_mut();
+        // The crate's offsets are optical (x right, y down); displace_camera takes up.
+        let q = io
+            .kin
+            .displace_camera(&base, offset[0], -offset[1])
+            .map_err(unreachable)?;
+        io.move_to(&q)
+    }
+
+    fn observe(&mut self) -> servoing::Result<Observation> {
+        let mut io = self.io.borrow_mut();
+        if io.stop {
+            return Err(ServoError::Cancelled);
+        }
+        let timeout = io.timing.observe_timeout;
+        let berries = io
+            .observe_now(timeout)
+            .into_iter()
+            .map(|t| t.point)
+            .collect();
+        Ok(Observation {
+            berries,
+            view: io.view(),
+        })
+    }
+}

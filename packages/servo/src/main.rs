@@ -1,0 +1,379 @@
+//! The `/inspect` action server (`strawberry_interfaces/action/Inspect`). For the listed
+//! track ids, or every ripe and unripe berry in view (thesis §4.1), one after another:
+//! multi-step PBVS to the widest region with nearest-Euclidean 3D tracking (§4.6.4), then GBS
+//! (§4.6.5) or NGVS (§4.6.6) on the accuracy model, then a spectrometer reading. The
+//! servoing logic is the `servoing` crate's; this node only wires it to ROS:
+//!
+//! - in: `/strawberry/widest_regions`, `/joint_states`, `/spectrometer/reading`, the colour
+//!   image and its camera_info (the model's view);
+//! - out: `control_msgs/action/FollowJointTrajectory` goals on
+//!   `/arm_controller/follow_joint_trajectory` (the sim or `arm_driver`), IK by `kinematics`.
+//!
+//! Feedback every iteration; cancel and preemption stop the arm (the running trajectory goal
+//! is canceled); a result per berry (unreachable and lost berries say why).
+
+mod io;
+
+use std::cell::RefCell;
+use std::ops::ControlFlow;
+use std::rc::Rc;
+
+use anyhow::Context as _;
+use interfaces::geometry_msgs::msg::{Point, PointStamped};
+use interfaces::strawberry_interfaces::action::{Inspect_Feedback, Inspect_Goal, Inspect_Result};
+use interfaces::strawberry_interfaces::msg::{BerryInspection, StrawberryDetection};
+use node_runtime::{Node, NodeParams};
+use serde::{Deserialize, Serialize};
+use servoing::{
+    AccuracyModel, GbsConfig, NgvsConfig, OnnxAccuracyModel, PbvsConfig, ServoError, Step,
+};
+
+use crate::io::{Io, RosRobot, Timing};
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Params {
+    /// The accuracy model (ONNX); empty = none (GBS / NGVS goals are then refused).
+    model_path: String,
+    /// PBVS: camera-to-berry distance ρ, convergence tolerance, steps, tracking gate.
+    rho: f64,
+    pbvs_tolerance: f64,
+    max_pbvs_steps: i64,
+    track_gate: f64,
+    /// NGVS: gradient threshold and iterations.
+    gradient_threshold: f64,
+    max_iterations: i64,
+    /// Seconds to let the arm settle before observing or reading the spectrometer.
+    settle_time: f64,
+    /// A fresh widest-region message must come within this after a move, s.
+    observe_timeout: f64,
+    /// Slowest joint's speed for point-to-point moves, as a fraction of its URDF limit.
+    speed_fraction: f64,
+    /// Longest a single arm move may take, s.
+    move_timeout: f64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        let p = PbvsConfig::default();
+        let n = NgvsConfig::default();
+        Params {
+            model_path: String::new(),
+            rho: p.rho,
+            pbvs_tolerance: p.tolerance,
+            max_pbvs_steps: p.max_steps as i64,
+            track_gate: p.gate,
+            gradient_threshold: n.threshold,
+            max_iterations: n.max_iterations as i64,
+            settle_time: 0.3,
+            observe_timeout: 3.0,
+            speed_fraction: 0.3,
+            move_timeout: 20.0,
+        }
+    }
+}
+
+impl NodeParams for Params {
+    fn validate(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("rho", self.rho),
+            ("pbvs_tolerance", self.pbvs_tolerance),
+            ("track_gate", self.track_gate),
+            ("observe_timeout", self.observe_timeout),
+            ("speed_fraction", self.speed_fraction),
+            ("move_timeout", self.move_timeout),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(format!("{name} must be a finite number > 0, got {v}"));
+            }
+        }
+        if self.speed_fraction > 1.0 {
+            return Err("speed_fraction must be <= 1".into());
+        }
+        if self.max_pbvs_steps < 1 || self.max_iterations < 1 {
+            return Err("max_pbvs_steps and max_iterations must be >= 1".into());
+        }
+        if !self.settle_time.is_finite() || self.settle_time < 0.0 {
+            return Err("settle_time must be >= 0".into());
+        }
+        Ok(())
+    }
+
+    fn read_only() -> &'static [&'static str] {
+        &["model_path"]
+    }
+}
+
+fn outcome_of(e: &ServoError) -> u8 {
+    match e {
+        ServoError::Unreachable(_) => BerryInspection::OUTCOME_UNREACHABLE,
+        ServoError::TargetLost { .. } => BerryInspection::OUTCOME_LOST,
+        ServoError::Cancelled => BerryInspection::OUTCOME_CANCELED,
+        _ => BerryInspection::OUTCOME_ABORTED,
+    }
+}
+
+/// One berry: PBVS, the refinement, the reading.
+fn inspect_berry(
+    io: &Rc<RefCell<Io>>,
+    robot: &mut RosRobot,
+    model: Option<&mut OnnxAccuracyModel>,
+    goal: &Inspect_Goal,
+    params: &Params,
+    target: &io::Target,
+    (index, count): (usize, usize),
+) -> BerryInspection {
+    let mut result = BerryInspection {
+        track_id: target.track_id,
+        class_id: target.class_id,
+        widest_region: PointStamped {
+            header: interfaces::std_msgs::msg::Header {
+                stamp: io.borrow().now(),
+                frame_id: "base_link".into(),
+            },
+            point: Point {
+                x: target.point[0],
+                y: target.point[1],
+                z: target.point[2],
+            },
+        },
+        ..Default::default()
+    };
+    let pbvs_config = PbvsConfig {
+        rho: params.rho,
+        tolerance: params.pbvs_tolerance,
+        max_steps: if goal.max_pbvs_steps > 0 {
+            goal.max_pbvs_steps as usize
+        } else {
+            params.max_pbvs_steps as usize
+        },
+        gate: params.track_gate,
+    };
+    let feedback_io = Rc::clone(io);
+    let track_id = target.track_id;
+    let mut on_step = move |step: &Step| -> ControlFlow<()> {
+        let io = feedback_io.borrow();
+        let (phase, iteration, predicted, gradient) = match step {
+            Step::Pbvs { iteration, .. } => ("pbvs", *iteration, 0.0, [0.0, 0.0]),
+            Step::Gbs { predicted, .. } => ("gbs", 1, *predicted, [0.0, 0.0]),
+            Step::Ngvs {
+                iteration,
+                predicted,
+                gradient,
+                ..
+            } => ("ngvs", *iteration, *predicted, *gradient),
+        };
+        let feedback = Inspect_Feedback {
+            track_id,
+            berry_index: index as u32,
+            berry_count: count as u32,
+            phase: phase.into(),
+            iteration: iteration as u32,
+            predicted_accuracy: predicted as f32,
+            gradient_x: gradient[0] as f32,
+            // The action's z is up: optical −y.
+            gradient_z: -gradient[1] as f32,
+            camera_pose: io.camera_pose(),
+        };
+        io.publish_feedback(feedback);
+        if io.stop_requested() {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    };
+    let outcome = servoing::pbvs(robot, target.point, &pbvs_config, &mut on_step);
+    let pbvs = match outcome {
+        Ok(p) => p,
+        Err(e) => {
+            result.outcome = outcome_of(&e);
+            result.reason = e.to_string();
+            return result;
+        }
+    };
+    result.pbvs_steps = pbvs.steps as u32;
+    result.widest_region.point = Point {
+        x: pbvs.target[0],
+        y: pbvs.target[1],
+        z: pbvs.target[2],
+    };
+    let refined = match (goal.method, model) {
+        (Inspect_Goal::METHOD_PBVS, _) => Ok(None),
+        (Inspect_Goal::METHOD_GBS, Some(model)) => servoing::gbs(
+            robot,
+            model as &mut dyn AccuracyModel,
+            &GbsConfig::default(),
+            &mut on_step,
+        )
+        .map(|g| Some((1, g.predicted))),
+        (Inspect_Goal::METHOD_NGVS, Some(model)) => {
+            let mut config = NgvsConfig {
+                max_iterations: params.max_iterations as usize,
+                threshold: params.gradient_threshold,
+                ..NgvsConfig::default()
+            };
+            if goal.max_iterations > 0 {
+                config.max_iterations = goal.max_iterations as usize;
+            }
+            if goal.gradient_threshold > 0.0 {
+                config.threshold = goal.gradient_threshold as f64;
+            }
+            servoing::ngvs(
+                robot,
+                model as &mut dyn AccuracyModel,
+                &config,
+                &mut on_step,
+            )
+            .map(|n| Some((n.visits.len(), n.predicted)))
+        }
+        (method, _) => Err(ServoError::Config(format!(
+            "method {method} needs the accuracy model, and none is loaded"
+        ))),
+    };
+    match refined {
+        Ok(Some((iterations, predicted))) => {
+            result.refinement_iterations = iterations as u32;
+            result.predicted_accuracy = predicted as f32;
+        }
+        Ok(None) => {}
+        Err(e) => {
+            result.outcome = outcome_of(&e);
+            result.reason = e.to_string();
+            return result;
+        }
+    }
+    // Measure where the arm ended.
+    let mut io_ref = io.borrow_mut();
+    result.final_camera_pose = io_ref.camera_pose();
+    result.distance_error = io_ref.distance_error(&pbvs.target) as f32;
+    match io_ref.fresh_reading(params.settle_time, params.observe_timeout) {
+        Some(reading) => {
+            result.reading = reading;
+            result.outcome = BerryInspection::OUTCOME_SUCCEEDED;
+        }
+        None => {
+            result.outcome = BerryInspection::OUTCOME_ABORTED;
+            result.reason = "no /spectrometer/reading after the move".into();
+        }
+    }
+    result
+}
+
+fn run_goal(
+    io: &Rc<RefCell<Io>>,
+    model: &mut Option<OnnxAccuracyModel>,
+    goal: &Inspect_Goal,
+    params: &Params,
+) -> Inspect_Result {
+    let mut robot = RosRobot::new(Rc::clone(io));
+    let mut result = Inspect_Result::default();
+    let first = io.borrow_mut().observe_now(params.observe_timeout);
+    let targets: Vec<io::Target> = first
+        .into_iter()
+        .filter(|t| {
+            if goal.track_ids.is_empty() {
+                t.class_id != StrawberryDetection::CLASS_AFFECTED || goal.include_affected
+            } else {
+                goal.track_ids.contains(&t.track_id)
+            }
+        })
+        .collect();
+    if targets.is_empty() {
+        result.message = "no berry to inspect in view".into();
+        return result;
+    }
+    let count = targets.len();
+    for (index, target) in targets.iter().enumerate() {
+        let inspection = inspect_berry(
+            io,
+            &mut robot,
+            model.as_mut(),
+            goal,
+            params,
+            target,
+            (index, count),
+        );
+        tracing::info!(
+            "berry track {} ({}/{count}): outcome {} {}",
+            target.track_id,
+            index + 1,
+            inspection.outcome,
+            inspection.reason
+        );
+        if inspection.outcome == BerryInspection::OUTCOME_SUCCEEDED {
+            result.succeeded += 1;
+        } else {
+            result.failed += 1;
+        }
+        let stop = inspection.outcome == BerryInspection::OUTCOME_CANCELED;
+        result.inspections.push(inspection);
+        if stop {
+            break;
+        }
+    }
+    result.message = format!(
+        "{} of {} berries inspected",
+        result.succeeded,
+        result.inspections.len()
+    );
+    result
+}
+
+fn main() -> anyhow::Result<()> {
+    let node = Node::<Params>::init("servo").context("starting the servo node")?;
+    let params = node.params().get();
+    let mut model = if params.model_path.is_empty() {
+        tracing::warn!("no model_path: GBS and NGVS goals will be refused");
+        None
+    } else {
+        Some(
+            OnnxAccuracyModel::load(&params.model_path, 2)
+                .with_context(|| format!("loading the accuracy model {}", params.model_path))?,
+        )
+    };
+    let kinematics =
+        kinematics::Kinematics::load_default().context("loading the arm's kinematics")?;
+    let timing = Timing {
+        settle: params.settle_time,
+        observe_timeout: params.observe_timeout,
+        speed_fraction: params.speed_fraction,
+        move_timeout: params.move_timeout,
+    };
+    let io = Rc::new(RefCell::new(Io::new(node, kinematics, timing)?));
+    tracing::info!("servo up: /inspect ready");
+    loop {
+        let next = {
+            let mut io = io.borrow_mut();
+            if !io.ok() {
+                break;
+            }
+            io.pump();
+            io.next_goal()
+        };
+        let Some((id, goal)) = next else {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+            continue;
+        };
+        let refuse = goal.method > Inspect_Goal::METHOD_NGVS
+            || (goal.method != Inspect_Goal::METHOD_PBVS && model.is_none());
+        if refuse {
+            tracing::warn!(
+                "inspect goal refused: method {} {}",
+                goal.method,
+                if model.is_none() {
+                    "needs the accuracy model (model_path)"
+                } else {
+                    "is unknown"
+                }
+            );
+            io.borrow_mut().reject(&id);
+            continue;
+        }
+        io.borrow_mut().start(&id);
+        let params = io.borrow().params();
+        let result = run_goal(&io, &mut model, &goal, &params);
+        io.borrow_mut().finish(&id, result);
+    }
+    tracing::info!("shutting down");
+    Ok(())
+}

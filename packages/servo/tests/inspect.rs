@@ -1,0 +1,354 @@
+//! The servo node as a process, over DDS: an emulated arm (arm_driver's backend behind the
+//! shared trajectory server) runs in this test process, which also plays perception
+//! (publishes widest regions) and the spectrometer, and sends `/inspect` goals with
+//! node_runtime's ActionClient. Faults: an unreachable berry is skipped with its reason,
+//! detections lost mid-servo abort the berry cleanly, a cancel mid-motion stops the arm.
+
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use arm_controller::{Tolerances, TrajectoryServer};
+use arm_driver::{ArmBackend, EmulatedArm};
+use interfaces::action_msgs::msg::GoalStatus;
+use interfaces::geometry_msgs::msg::{Point, PointStamped};
+use interfaces::sensor_msgs::msg::JointState;
+use interfaces::std_msgs::msg::Header;
+use interfaces::strawberry_interfaces::action::{Inspect, Inspect_Goal, Inspect_Result};
+use interfaces::strawberry_interfaces::msg::{
+    BerryInspection, SpectrometerReading, WidestRegion, WidestRegionArray,
+};
+use node_runtime::{ActionClient, NoParams, Node, Publisher, QosClass, Subscription};
+use robot_description::RobotDescription;
+
+const HOME: [f64; 5] = [0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0];
+
+fn domain() -> String {
+    (160 + std::process::id() % 40).to_string()
+}
+
+fn secs(node: &Node<NoParams>) -> f64 {
+    node_runtime::clock::to_nanos(&node.now()) as f64 * 1e-9
+}
+
+/// The emulated RV-2AJ on its own thread, as arm_driver runs it.
+struct Arm {
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Arm {
+    fn start() -> Arm {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = Arc::clone(&stop);
+        let thread = std::thread::spawn(move || {
+            let mut node = Node::<NoParams>::from_args("arm", Vec::<String>::new()).unwrap();
+            let d = RobotDescription::load_default().unwrap();
+            let mut arm = EmulatedArm::from_description(&d, &HOME).unwrap();
+            let tolerances = Tolerances {
+                path: 0.2,
+                goal: 0.02,
+                goal_time: 2.0,
+            };
+            let controller = arm_controller::arm_controller(&d, tolerances).unwrap();
+            let joints = node
+                .publisher::<JointState>("/joint_states", QosClass::Reliable)
+                .unwrap();
+            let mut server =
+                TrajectoryServer::new(&mut node, arm_controller::ACTION_NAME, controller, &HOME)
+                    .unwrap();
+            let mut next = 0.0;
+            while !flag.load(Ordering::Relaxed) {
+                let stamp = node.now();
+                let now = secs(&node);
+                server.poll(now, stamp.clone()).unwrap();
+                let set = server.setpoint(now);
+                arm.command(&set.positions, &set.velocities, now).unwrap();
+                let state = arm.read(now).unwrap();
+                server
+                    .update(now, &state.positions, &state.velocities)
+                    .unwrap();
+                if now >= next {
+                    next = now + 0.02;
+                    let _ = joints.publish(arm_controller::messages::joint_state(
+                        &state.positions,
+                        &state.velocities,
+                        &stamp,
+                    ));
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        });
+        Arm {
+            stop,
+            thread: Some(thread),
+        }
+    }
+}
+
+impl Drop for Arm {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+struct Servo(Child);
+
+impl Drop for Servo {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn spawn_servo() -> Servo {
+    Servo(
+        Command::new(env!("CARGO_BIN_EXE_servo"))
+            .args([
+                "--ros-args",
+                "-p",
+                "settle_time:=0.1",
+                "-p",
+                "observe_timeout:=1.5",
+            ])
+            .env("ROS_DOMAIN_ID", domain())
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("servo starts"),
+    )
+}
+
+/// Perception and the spectrometer, played by the test.
+struct World {
+    node: Node<NoParams>,
+    regions: Publisher<WidestRegionArray>,
+    reading: Publisher<SpectrometerReading>,
+    joints: Subscription<JointState>,
+    latest: Option<Vec<f64>>,
+    berries: Vec<(i32, [f64; 3])>,
+    last: Instant,
+}
+
+impl World {
+    fn new(berries: Vec<(i32, [f64; 3])>) -> World {
+        unsafe { std::env::set_var("ROS_DOMAIN_ID", domain()) };
+        let mut node = Node::<NoParams>::from_args("world", Vec::<String>::new()).unwrap();
+        let regions = node
+            .publisher("/strawberry/widest_regions", QosClass::Reliable)
+            .unwrap();
+        let reading = node
+            .publisher("/spectrometer/reading", QosClass::Reliable)
+            .unwrap();
+        let joints = node
+            .subscription("/joint_states", QosClass::Reliable)
+            .unwrap();
+        World {
+            node,
+            regions,
+            reading,
+            joints,
+            latest: None,
+            berries,
+            last: Instant::now() - Duration::from_secs(1),
+        }
+    }
+
+    /// Publish at 10 Hz (perception's rate) while `publishing`.
+    fn tick(&mut self, publishing: bool) {
+        while let Ok(Some((m, _))) = self.joints.take() {
+            self.latest = Some(m.position);
+        }
+        if self.last.elapsed() < Duration::from_millis(100) {
+            return;
+        }
+        self.last = Instant::now();
+        let stamp = self.node.now();
+        if publishing {
+            let regions = self
+                .berries
+                .iter()
+                .map(|(track, p)| WidestRegion {
+                    track_id: *track,
+                    class_id: 0,
+                    valid: true,
+                    point_base: PointStamped {
+                        header: Header {
+                            stamp: stamp.clone(),
+                            frame_id: "base_link".into(),
+                        },
+                        point: Point {
+                            x: p[0],
+                            y: p[1],
+                            z: p[2],
+                        },
+                    },
+                    ..Default::default()
+                })
+                .collect();
+            let _ = self.regions.publish(WidestRegionArray {
+                header: Header {
+                    stamp: stamp.clone(),
+                    frame_id: "camera_color_optical_frame".into(),
+                },
+                regions,
+            });
+        }
+        let _ = self.reading.publish(SpectrometerReading {
+            accuracy: 0.93,
+            brix: 8.5,
+            ..Default::default()
+        });
+    }
+}
+
+fn run(
+    world: &mut World,
+    client: &mut ActionClient<Inspect>,
+    goal: Inspect_Goal,
+    mut during: impl FnMut(&mut World, &mut ActionClient<Inspect>, &node_runtime::GoalId, f64) -> bool,
+) -> (i8, Inspect_Result) {
+    let id = client.send_goal(goal).unwrap();
+    let start = Instant::now();
+    loop {
+        assert!(
+            start.elapsed() < Duration::from_secs(90),
+            "no result in 90 s"
+        );
+        client.poll().unwrap();
+        let t = start.elapsed().as_secs_f64();
+        let publishing = during(world, client, &id, t);
+        world.tick(publishing);
+        if let Some((status, result)) = client.result(&id) {
+            return (status, result.clone());
+        }
+        if let Some(node_runtime::GoalState::Rejected | node_runtime::GoalState::TimedOut) =
+            client.state(&id)
+        {
+            panic!("inspect goal {:?}", client.state(&id));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn pbvs_goal() -> Inspect_Goal {
+    Inspect_Goal {
+        method: Inspect_Goal::METHOD_PBVS,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn reachable_berries_are_inspected_and_unreachable_ones_skipped_with_their_reason() {
+    let mut world = World::new(vec![
+        (1, [1.30, 0.05, 0.95]),
+        (2, [2.00, 0.0, 0.95]),
+        (3, [1.28, -0.12, 0.92]),
+    ]);
+    let _arm = Arm::start();
+    let _servo = spawn_servo();
+    let mut client = ActionClient::<Inspect>::new(&mut world.node, "/inspect").unwrap();
+    let (status, result) = run(&mut world, &mut client, pbvs_goal(), |_, _, _, _| true);
+    assert_eq!(status, GoalStatus::STATUS_SUCCEEDED, "{result:?}");
+    assert_eq!(result.inspections.len(), 3, "{result:?}");
+    assert_eq!((result.succeeded, result.failed), (2, 1), "{result:?}");
+    for b in &result.inspections {
+        match b.track_id {
+            2 => {
+                assert_eq!(b.outcome, BerryInspection::OUTCOME_UNREACHABLE);
+                assert!(b.reason.contains("out_of_reach"), "{}", b.reason);
+            }
+            _ => {
+                assert_eq!(b.outcome, BerryInspection::OUTCOME_SUCCEEDED, "{b:?}");
+                assert!(
+                    b.distance_error.abs() < 0.01,
+                    "PBVS distance error {}",
+                    b.distance_error
+                );
+                assert!((b.reading.brix - 8.5).abs() < 1e-6);
+                assert!(b.pbvs_steps >= 1);
+            }
+        }
+    }
+}
+
+#[test]
+fn detections_lost_mid_servo_abort_the_berry_cleanly() {
+    let mut world = World::new(vec![(7, [1.30, 0.05, 0.95])]);
+    let _arm = Arm::start();
+    let _servo = spawn_servo();
+    let mut client = ActionClient::<Inspect>::new(&mut world.node, "/inspect").unwrap();
+    // Perception goes silent once the arm starts moving.
+    let (status, result) = run(&mut world, &mut client, pbvs_goal(), |w, _, _, _| {
+        w.latest
+            .as_ref()
+            .is_none_or(|q| (q[0] - HOME[0]).abs() < 1e-3 && (q[1] - HOME[1]).abs() < 1e-3)
+    });
+    assert_eq!(status, GoalStatus::STATUS_SUCCEEDED, "{result:?}");
+    assert_eq!(result.inspections.len(), 1);
+    let b = &result.inspections[0];
+    assert_eq!(b.outcome, BerryInspection::OUTCOME_LOST, "{b:?}");
+    assert!(b.reason.contains("lost"), "{}", b.reason);
+}
+
+#[test]
+fn cancel_mid_motion_stops_the_arm() {
+    let mut world = World::new(vec![(1, [1.30, 0.05, 0.95])]);
+    let _arm = Arm::start();
+    let _servo = spawn_servo();
+    let mut client = ActionClient::<Inspect>::new(&mut world.node, "/inspect").unwrap();
+    let mut canceled = false;
+    let (status, result) = run(&mut world, &mut client, pbvs_goal(), |w, c, id, _| {
+        let moved = w
+            .latest
+            .as_ref()
+            .is_some_and(|q| (q[1] - HOME[1]).abs() > 0.05);
+        if moved && !canceled {
+            c.cancel(id).unwrap();
+            canceled = true;
+        }
+        true
+    });
+    assert!(canceled, "the arm never moved");
+    assert_eq!(status, GoalStatus::STATUS_CANCELED, "{result:?}");
+    assert_eq!(
+        result.inspections.first().map(|b| b.outcome),
+        Some(BerryInspection::OUTCOME_CANCELED)
+    );
+    let q_at = |w: &mut World, wait: u64| {
+        let until = Instant::now() + Duration::from_millis(wait);
+        while Instant::now() < until {
+            w.tick(false);
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        w.latest.clone().unwrap()
+    };
+    let a = q_at(&mut world, 300);
+    let b = q_at(&mut world, 700);
+    for i in 0..5 {
+        assert!(
+            (a[i] - b[i]).abs() < 0.005,
+            "the arm still moves: {a:?} -> {b:?}"
+        );
+    }
+}
+
+#[test]
+fn a_missing_model_fails_the_start_clearly() {
+    let output = Command::new(env!("CARGO_BIN_EXE_servo"))
+        .args(["--ros-args", "-p", "model_path:=/nonexistent/accuracy.onnx"])
+        .env("ROS_DOMAIN_ID", domain())
+        .output()
+        .expect("servo runs");
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("loading the accuracy model /nonexistent/accuracy.onnx"),
+        "{stderr}"
+    );
+}
