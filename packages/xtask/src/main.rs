@@ -49,7 +49,11 @@ enum Task {
         no_lint: bool,
     },
     /// The simulated inspection demo (the README's main command).
-    Demo,
+    Demo {
+        /// pbvs, gbs or ngvs.
+        #[arg(long, default_value = "ngvs")]
+        method: String,
+    },
     /// Benchmarks that print figures.
     Bench {
         #[command(subcommand)]
@@ -280,13 +284,122 @@ fn test(no_lint: bool) -> Result<()> {
     Ok(())
 }
 
-fn demo() -> Result<()> {
+/// Topics the demo records: everything but the raw images (a few MB for the whole run).
+const DEMO_TOPICS: &[&str] = &[
+    "/strawberry/detections",
+    "/strawberry/widest_regions",
+    "/joint_states",
+    "/tf",
+    "/tf_static",
+    "/robot_description",
+    "/clock",
+    "/spectrometer/reading",
+    "/sim/ground_truth",
+    "/inspect/_action/feedback",
+    "/inspect/_action/status",
+];
+
+/// Sends SIGINT (a clean ROS shutdown) and waits, then kills.
+fn interrupt(child: &mut std::process::Child, what: &str, timeout: std::time::Duration) {
+    let _ = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+    let deadline = std::time::Instant::now() + timeout;
+    while std::time::Instant::now() < deadline {
+        if let Ok(Some(_)) = child.try_wait() {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    eprintln!("{what} did not stop on SIGINT; killing it");
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+/// The simulated inspection: the sim and the stack as separate processes (config/
+/// demo.launch.yaml), an NGVS /inspect goal over every ripe and unripe berry in view, the run
+/// recorded to a bag, a per-berry table, and target/demo/report.html.
+fn demo(method: &str) -> Result<()> {
+    let started = std::time::Instant::now();
+    let root = root();
     setup()?;
-    bail!(
-        "the simulated inspection demo is not built yet. It needs the simulator (issue 3), \
-         perception (issue 4), servoing (issue 5) and the launcher (issue 6); \
-         the foundation it runs on is in place: `cargo xtask test` checks it"
-    )
+    // The debug profile: what `cargo xtask test` builds, with dependencies and the per-pixel
+    // crates optimised (root Cargo.toml), so a tested tree builds nothing more.
+    run(cargo(&root).args([
+        "build",
+        "-p",
+        "sim_node",
+        "-p",
+        "detector",
+        "-p",
+        "widest_region",
+        "-p",
+        "servo",
+        "-p",
+        "launch",
+        "-p",
+        "bag_tool",
+        "-p",
+        "demo",
+    ]))?;
+    let bin = root.join("target/debug");
+    let out = root.join("target/demo");
+    if out.exists() {
+        std::fs::remove_dir_all(&out).with_context(|| format!("clearing {}", out.display()))?;
+    }
+    std::fs::create_dir_all(&out)?;
+    let log = std::fs::File::create(out.join("launch.log"))?;
+    println!(
+        "launching the sim and the stack (config/demo.launch.yaml); their output goes to {}",
+        out.join("launch.log").display()
+    );
+    let mut launch = Command::new(bin.join("launch"))
+        .current_dir(&root)
+        .arg("config/demo.launch.yaml")
+        .stdout(log.try_clone()?)
+        .stderr(log)
+        .spawn()
+        .context("starting the launcher")?;
+    let record_log = std::fs::File::create(out.join("bag_record.log"))?;
+    let mut record = Command::new(bin.join("bag"))
+        .current_dir(&root)
+        .args(["record", "-o"])
+        .arg(out.join("bag"))
+        .args(DEMO_TOPICS)
+        .stdout(record_log.try_clone()?)
+        .stderr(record_log)
+        .spawn()
+        .context("starting the recorder")?;
+    let inspect = Command::new(bin.join("inspect"))
+        .current_dir(&root)
+        .args(["--method", method, "--out"])
+        .arg(&out)
+        .status();
+    interrupt(
+        &mut record,
+        "bag record",
+        std::time::Duration::from_secs(15),
+    );
+    interrupt(&mut launch, "launch", std::time::Duration::from_secs(30));
+    let inspect = inspect.context("running inspect")?;
+    let _ = Command::new(bin.join("bag"))
+        .arg("info")
+        .arg(out.join("bag"))
+        .status();
+    println!(
+        "demo finished in {:.0} s; report {}, bag {}, node logs {}",
+        started.elapsed().as_secs_f64(),
+        out.join("report.html").display(),
+        out.join("bag").display(),
+        out.join("launch.log").display()
+    );
+    if !inspect.success() {
+        bail!(
+            "the inspection did not succeed (see above and {})",
+            out.join("launch.log").display()
+        );
+    }
+    Ok(())
 }
 
 fn bench_transport(seconds: u32) -> Result<()> {
@@ -317,7 +430,7 @@ fn main() -> std::process::ExitCode {
     let outcome = match Cli::parse().task {
         Task::Setup => setup(),
         Task::Test { no_lint } => test(no_lint),
-        Task::Demo => demo(),
+        Task::Demo { method } => demo(&method),
         Task::Bench {
             which: Bench::Transport { seconds },
         } => bench_transport(seconds),

@@ -1,0 +1,27 @@
+# The simulated inspection demo (`cargo xtask demo`): the sim and the whole stack, each node its
+# own process, as `ros2 launch` would start them. Paths are relative to this directory.
+shutdown_timeout: 15
+env: {RUST_LOG: info}
+nodes:
+  - package: sim_node
+    name: sim
+    parameters:
+      seed: 7
+      rate_factor: 1.0
+      # 10 Hz leaves CPU for the detector on a 2-core machine; the D435 default is 30.
+      camera_rate_hz: 10.0
+      publish_compressed: false
+  - package: detector
+    name: detector
+    parameters:
+      model: ../models/detector/strawberry_rgbd.onnx
+      confidence: 0.5
+  - package: widest_region
+    name: widest_region
+    parameters:
+      method: regressor
+      model: ../models/widest_region/widest_region.onnx
+  - package: servo
+    name: servo
+    parameters:
+      model_path: ../models/accuracy/accuracy.onnx
