@@ -156,15 +156,24 @@ impl FrameMessages {
         };
         let (mut color_compressed, mut depth_compressed) = (None, None);
         if options.compressed {
-            if let Some(c) = &color {
-                color_compressed = Some(camera::compressed_jpeg(c, options.jpeg_quality)?);
-            }
-            if let Some(d) = &depth {
-                depth_compressed = Some(camera::compressed_depth_png_with(
-                    d,
-                    &options.depth_compression,
-                )?);
-            }
+            // JPEG and PNG side by side: together they are most of a frame's preparation time.
+            let (jpeg, png) = std::thread::scope(|scope| {
+                let jpeg = scope.spawn(|| {
+                    color
+                        .as_ref()
+                        .map(|c| camera::compressed_jpeg(c, options.jpeg_quality))
+                        .transpose()
+                });
+                let png = depth
+                    .as_ref()
+                    .map(|d| camera::compressed_depth_png_with(d, &options.depth_compression))
+                    .transpose();
+                (jpeg.join(), png)
+            });
+            color_compressed = jpeg.map_err(|_| {
+                FrameError::Image(camera::ImageError::Codec("JPEG encoder panicked".into()))
+            })??;
+            depth_compressed = png?;
         }
         let points = if options.pointcloud && depth.is_some() {
             Some(point_cloud(header, &info, &frame.rgb, &frame.depth_mm)?)
