@@ -14,7 +14,7 @@ use arm_controller::{Tolerances, TrajectoryServer};
 use arm_driver::{ArmBackend, EmulatedArm};
 use interfaces::action_msgs::msg::GoalStatus;
 use interfaces::geometry_msgs::msg::{Point, PointStamped};
-use interfaces::sensor_msgs::msg::JointState;
+use interfaces::sensor_msgs::msg::{CameraInfo, Image, JointState};
 use interfaces::std_msgs::msg::Header;
 use interfaces::strawberry_interfaces::action::{Inspect, Inspect_Goal, Inspect_Result};
 use interfaces::strawberry_interfaces::msg::{
@@ -107,15 +107,22 @@ impl Drop for Servo {
 }
 
 fn spawn_servo() -> Servo {
+    spawn_servo_with(&[])
+}
+
+fn spawn_servo_with(extra: &[&str]) -> Servo {
+    let mut args = vec![
+        "--ros-args",
+        "-p",
+        "settle_time:=0.1",
+        "-p",
+        "observe_timeout:=1.5",
+    ];
+    args.extend_from_slice(extra);
     Servo(
         Command::new(env!("CARGO_BIN_EXE_servo"))
-            .args([
-                "--ros-args",
-                "-p",
-                "settle_time:=0.1",
-                "-p",
-                "observe_timeout:=1.5",
-            ])
+            .args(&args)
+            .env("XDG_CACHE_HOME", std::env::temp_dir())
             .env("ROS_DOMAIN_ID", domain())
             .stdout(Stdio::null())
             .stderr(Stdio::inherit())
@@ -129,6 +136,8 @@ struct World {
     node: Node<NoParams>,
     regions: Publisher<WidestRegionArray>,
     reading: Publisher<SpectrometerReading>,
+    image: Publisher<Image>,
+    info: Publisher<CameraInfo>,
     joints: Subscription<JointState>,
     latest: Option<Vec<f64>>,
     berries: Vec<(i32, [f64; 3])>,
@@ -148,10 +157,18 @@ impl World {
         let joints = node
             .subscription("/joint_states", QosClass::Reliable)
             .unwrap();
+        let image = node
+            .publisher("/camera/camera/color/image_raw", QosClass::SensorData)
+            .unwrap();
+        let info = node
+            .publisher("/camera/camera/color/camera_info", QosClass::Reliable)
+            .unwrap();
         World {
             node,
             regions,
             reading,
+            image,
+            info,
             joints,
             latest: None,
             berries,
@@ -199,6 +216,38 @@ impl World {
                 regions,
             });
         }
+        // A small colour image: a red disc (the berry) on green, as the model's view.
+        let (w, h) = (160u32, 120u32);
+        let mut data = Vec::with_capacity((w * h * 3) as usize);
+        for y in 0..h {
+            for x in 0..w {
+                let (dx, dy) = (x as f64 - 80.0, y as f64 - 70.0);
+                let berry = dx * dx + dy * dy < 30.0 * 30.0;
+                data.extend(if berry {
+                    [200u8, 30, 40]
+                } else {
+                    [40u8, 120, 50]
+                });
+            }
+        }
+        let _ = self.image.publish(Image {
+            header: Header {
+                stamp: stamp.clone(),
+                frame_id: "camera_color_optical_frame".into(),
+            },
+            height: h,
+            width: w,
+            encoding: "rgb8".into(),
+            is_bigendian: 0,
+            step: w * 3,
+            data,
+        });
+        let _ = self.info.publish(CameraInfo {
+            width: w,
+            height: h,
+            k: [150.0, 0.0, 80.0, 0.0, 150.0, 60.0, 0.0, 0.0, 1.0],
+            ..Default::default()
+        });
         let _ = self.reading.publish(SpectrometerReading {
             accuracy: 0.93,
             brix: 8.5,
@@ -351,4 +400,70 @@ fn a_missing_model_fails_the_start_clearly() {
         stderr.contains("loading the accuracy model /nonexistent/accuracy.onnx"),
         "{stderr}"
     );
+}
+
+#[test]
+fn gbs_and_ngvs_refine_with_the_committed_model() {
+    let model = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../models/accuracy/accuracy.onnx"
+    );
+    let mut world = World::new(vec![(4, [1.30, 0.02, 0.95])]);
+    let _arm = Arm::start();
+    let _servo = spawn_servo_with(&["-p", &format!("model_path:={model}")]);
+    let mut client = ActionClient::<Inspect>::new(&mut world.node, "/inspect").unwrap();
+    for (method, phase) in [
+        (Inspect_Goal::METHOD_GBS, "gbs"),
+        (Inspect_Goal::METHOD_NGVS, "ngvs"),
+    ] {
+        let mut phases = Vec::new();
+        let goal = Inspect_Goal {
+            method,
+            ..Default::default()
+        };
+        let (status, result) = run(&mut world, &mut client, goal, |_, c, id, _| {
+            phases.extend(c.take_feedback(id).into_iter().map(|f| f.phase));
+            true
+        });
+        assert_eq!(status, GoalStatus::STATUS_SUCCEEDED, "{result:?}");
+        let b = &result.inspections[0];
+        assert_eq!(
+            b.outcome,
+            BerryInspection::OUTCOME_SUCCEEDED,
+            "{phase}: {b:?}"
+        );
+        assert!(b.refinement_iterations >= 1, "{phase}: {b:?}");
+        assert!(
+            (0.0..=1.0).contains(&b.predicted_accuracy),
+            "{phase}: {b:?}"
+        );
+        assert!(phases.iter().any(|p| p == "pbvs"), "{phases:?}");
+        assert!(phases.iter().any(|p| p == phase), "{phase}: {phases:?}");
+    }
+}
+
+#[test]
+fn a_refinement_goal_without_a_model_is_refused() {
+    let mut world = World::new(vec![(1, [1.30, 0.05, 0.95])]);
+    let _servo = spawn_servo();
+    let mut client = ActionClient::<Inspect>::new(&mut world.node, "/inspect").unwrap();
+    let id = client
+        .send_goal(Inspect_Goal {
+            method: Inspect_Goal::METHOD_NGVS,
+            ..Default::default()
+        })
+        .unwrap();
+    let until = Instant::now() + Duration::from_secs(30);
+    loop {
+        client.poll().unwrap();
+        match client.state(&id) {
+            Some(node_runtime::GoalState::Pending) => {}
+            other => {
+                assert_eq!(other, Some(node_runtime::GoalState::Rejected));
+                break;
+            }
+        }
+        assert!(Instant::now() < until, "no answer");
+        std::thread::sleep(Duration::from_millis(10));
+    }
 }
