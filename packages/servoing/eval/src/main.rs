@@ -68,6 +68,11 @@ struct Cli {
     ngvs_clip: f64,
     #[arg(long, default_value_t = 0.02)]
     ngvs_threshold: f64,
+    /// NGVS stays within this radius of the PBVS pose (m) and takes at most this many steps.
+    #[arg(long, default_value_t = 0.03)]
+    ngvs_max_radius: f64,
+    #[arg(long, default_value_t = 12)]
+    ngvs_max_iterations: usize,
     /// NGVS trajectories to draw.
     #[arg(long, default_value_t = 4)]
     trajectories: usize,
@@ -146,6 +151,8 @@ fn run_world(
         gain: cli.ngvs_gain,
         clip: cli.ngvs_clip,
         threshold: cli.ngvs_threshold,
+        max_radius: cli.ngvs_max_radius,
+        max_iterations: cli.ngvs_max_iterations,
         ..Default::default()
     };
     let pbvs_config = PbvsConfig::default();
@@ -527,7 +534,7 @@ fn main() -> anyhow::Result<()> {
         "n": n, "seed": cli.seed, "seconds": secs, "seconds_per_berry": secs / n.max(1) as f64,
         "threads": cli.threads, "noise": !cli.no_noise,
         "world": {"plants_per_row": cli.plants_per_row, "occlusion": cli.occlusion, "light": cli.light},
-        "ngvs": {"gain": cli.ngvs_gain, "clip": cli.ngvs_clip, "threshold": cli.ngvs_threshold},
+        "ngvs": {"gain": cli.ngvs_gain, "clip": cli.ngvs_clip, "threshold": cli.ngvs_threshold, "max_radius": cli.ngvs_max_radius, "max_iterations": cli.ngvs_max_iterations},
         "table_6_5_rmse": table65.map(|t| t.0),
         "table_6_6_cm": {"min": o.min, "max": o.max, "mean": o.mean, "std": o.std, "within_1cm": within},
         "table_6_7": cols.iter().zip(&st).map(|(c, s)| (c.0.to_string(), serde_json::json!({"mean": s.mean, "std": s.std, "margin95": s.margin}))).collect::<serde_json::Map<_, _>>(),

@@ -372,7 +372,7 @@ fn trajectory(path: &Path, s: &Sample) -> anyhow::Result<()> {
         caption
             .draw(&Text::new(
                 format!(
-                    "world {} berry {}: {} poses, stop {:?}; true accuracy {:.3} -> {:.3} (green = best predicted)",
+                    "world {} berry {}: {} poses, {:?}; true accuracy {:.3} -> {:.3} (green: best predicted)",
                     s.world,
                     s.berry,
                     t.visits.len(),
@@ -380,8 +380,8 @@ fn trajectory(path: &Path, s: &Sample) -> anyhow::Result<()> {
                     t.true_acc.0,
                     t.true_acc.1
                 ),
-                (10, 20),
-                ("sans-serif", 17),
+                (8, 20),
+                ("sans-serif", 14),
             ))
             .map_err(err)?;
         root.present().map_err(err)?;
