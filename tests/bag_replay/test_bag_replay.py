@@ -207,4 +207,4 @@ def test_bag_replay_matches_expected_outputs(name, request, tmp_path):
         pytest.fail(f"{name}: {len(diffs)} difference(s) from {expected_path.relative_to(REPO)}:\n  "
                     + "\n  ".join(diffs + notes)
                     + "\nIf the change is intended: .venv/bin/python -m pytest tests/bag_replay --regenerate"
-                    + logs)
+                    + logs, pytrace=False)
