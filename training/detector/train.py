@@ -56,6 +56,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("models/detector"))
+    ap.add_argument("--tag", default="", help="suffix of the run and model names (e.g. _e10)")
     ap.add_argument("--export-only", type=Path, help="skip training: validate and export this run's best.pt")
     args = ap.parse_args()
 
@@ -66,7 +67,7 @@ def main() -> None:
         data_yaml = args.data.resolve() / "dataset_abs.yaml"
         data_yaml.write_text(fixed + "\n")
     kind = "rgb" if args.channels == 3 else "rgbd"
-    name = f"strawberry_{kind}"
+    name = f"strawberry_{kind}{args.tag}"
 
     started = time.time()
     if args.export_only:

@@ -17,7 +17,7 @@ use interfaces::sensor_msgs::msg::Image;
 use interfaces::strawberry_interfaces::action::{Inspect, Inspect_Goal, Inspect_Result};
 use interfaces::strawberry_interfaces::msg::BerryInspection;
 use node_runtime::action_client::{ActionClient, GoalState};
-use node_runtime::{Node, NoParams, QosClass};
+use node_runtime::{NoParams, Node, QosClass};
 
 #[derive(Parser, Debug)]
 #[command(about = "Send an /inspect goal, follow it, print the per-berry table and write a report")]
@@ -44,7 +44,14 @@ struct Cli {
 }
 
 const CLASSES: [&str; 3] = ["ripe", "unripe", "affected"];
-const OUTCOMES: [&str; 6] = ["succeeded", "unreachable", "lost", "aborted", "canceled", "skipped"];
+const OUTCOMES: [&str; 6] = [
+    "succeeded",
+    "unreachable",
+    "lost",
+    "aborted",
+    "canceled",
+    "skipped",
+];
 
 fn method_code(m: &str) -> anyhow::Result<u8> {
     Ok(match m {
@@ -83,7 +90,10 @@ fn main() -> anyhow::Result<()> {
         track_ids: cli.track_ids.clone(),
         method,
         include_affected: cli.include_affected,
-        timeout_per_berry: RosDuration { sec: 60, nanosec: 0 },
+        timeout_per_berry: RosDuration {
+            sec: 60,
+            nanosec: 0,
+        },
         ..Default::default()
     };
     let started = Instant::now();
@@ -138,7 +148,10 @@ fn main() -> anyhow::Result<()> {
             }
             Some(GoalState::TimedOut) => {
                 bar.finish_and_clear();
-                anyhow::bail!("{} did not answer the goal request (is the servo node running?)", cli.action);
+                anyhow::bail!(
+                    "{} did not answer the goal request (is the servo node running?)",
+                    cli.action
+                );
             }
             Some(GoalState::Done(_)) => {
                 if let Some((status, r)) = client.result(&id) {
@@ -189,7 +202,16 @@ fn outcome_name(o: u8) -> &'static str {
 fn print_table(rows: &[BerryInspection]) {
     println!(
         "\n{:>5} {:<9} {:>8} {:>8} {:>8} {:>9} {:>8} {:>6} {:>5}  {:<11} reason",
-        "track", "class", "x (m)", "y (m)", "z (m)", "accuracy", "Brix", "±Brix", "steps", "outcome"
+        "track",
+        "class",
+        "x (m)",
+        "y (m)",
+        "z (m)",
+        "accuracy",
+        "Brix",
+        "±Brix",
+        "steps",
+        "outcome"
     );
     for b in rows {
         let p = &b.widest_region.point;
@@ -234,7 +256,10 @@ fn write_report(
         "method": cli.method, "seconds": seconds, "succeeded": result.succeeded, "failed": result.failed,
         "mean_accuracy": mean, "message": result.message, "berries": rows,
     });
-    std::fs::write(cli.out.join("report.json"), serde_json::to_string_pretty(&json)?)?;
+    std::fs::write(
+        cli.out.join("report.json"),
+        serde_json::to_string_pretty(&json)?,
+    )?;
     let mut html = format!(
         "<!doctype html><html><head><meta charset=\"utf-8\"><title>Strawberry inspection</title>\
          <style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}\
@@ -276,5 +301,7 @@ fn write_report(
 }
 
 fn html_escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }

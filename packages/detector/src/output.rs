@@ -100,8 +100,8 @@ pub fn annotate(rgb: &RgbImage, detections: &[Detection]) -> RgbImage {
         for (x, y) in d.instance.mask.pixels() {
             if x < out.width() && y < out.height() {
                 let p = out.get_pixel_mut(x, y);
-                for k in 0..3 {
-                    p.0[k] = ((p.0[k] as u16 + c[k] as u16) / 2) as u8;
+                for (v, tint) in p.0.iter_mut().zip(c) {
+                    *v = ((*v as u16 + tint as u16) / 2) as u8;
                 }
             }
         }

@@ -20,7 +20,9 @@ fn register_font() -> anyhow::Result<()> {
         let bytes = FONT_PATHS
             .iter()
             .find_map(|p| std::fs::read(p).ok())
-            .ok_or_else(|| format!("no DejaVu Sans in {FONT_PATHS:?} (Debian: fonts-dejavu-core)"))?;
+            .ok_or_else(|| {
+                format!("no DejaVu Sans in {FONT_PATHS:?} (Debian: fonts-dejavu-core)")
+            })?;
         let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
         plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
             .map_err(|_| "DejaVu Sans did not load".to_string())
@@ -33,7 +35,12 @@ fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow::anyhow!("{e:?}")
 }
 
-pub fn confusion(path: &Path, title: &str, classes: &[&str], counts: &[Vec<u32>]) -> anyhow::Result<()> {
+pub fn confusion(
+    path: &Path,
+    title: &str,
+    classes: &[&str],
+    counts: &[Vec<u32>],
+) -> anyhow::Result<()> {
     register_font()?;
     let n = counts.len();
     let labels: Vec<String> = classes
@@ -43,7 +50,10 @@ pub fn confusion(path: &Path, title: &str, classes: &[&str], counts: &[Vec<u32>]
         .collect();
     let cell = 110i32;
     let (left, top) = (130i32, 70i32);
-    let size = (left as u32 + cell as u32 * n as u32 + 30, top as u32 + cell as u32 * n as u32 + 60);
+    let size = (
+        left as u32 + cell as u32 * n as u32 + 30,
+        top as u32 + cell as u32 * n as u32 + 60,
+    );
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
     let font = |px: i32| ("sans-serif", px).into_font();
@@ -54,7 +64,11 @@ pub fn confusion(path: &Path, title: &str, classes: &[&str], counts: &[Vec<u32>]
     for (i, row) in counts.iter().enumerate() {
         let total: u32 = row.iter().sum();
         for (j, &c) in row.iter().enumerate() {
-            let share = if total > 0 { c as f64 / total as f64 } else { 0.0 };
+            let share = if total > 0 {
+                c as f64 / total as f64
+            } else {
+                0.0
+            };
             let shade = (255.0 * (1.0 - 0.85 * share)) as u8;
             let (x0, y0) = (left + j as i32 * cell, top + i as i32 * cell);
             root.draw(&Rectangle::new(
@@ -62,19 +76,35 @@ pub fn confusion(path: &Path, title: &str, classes: &[&str], counts: &[Vec<u32>]
                 RGBColor(shade, shade, 255).filled(),
             ))
             .map_err(err)?;
-            root.draw(&Rectangle::new([(x0, y0), (x0 + cell, y0 + cell)], BLACK.stroke_width(1)))
+            root.draw(&Rectangle::new(
+                [(x0, y0), (x0 + cell, y0 + cell)],
+                BLACK.stroke_width(1),
+            ))
+            .map_err(err)?;
+            let text = if total > 0 {
+                format!("{share:.2}")
+            } else {
+                "-".into()
+            };
+            root.draw(&Text::new(text, (x0 + 30, y0 + 40), font(20)))
                 .map_err(err)?;
-            let text = if total > 0 { format!("{share:.2}") } else { "-".into() };
-            root.draw(&Text::new(text, (x0 + 30, y0 + 40), font(20))).map_err(err)?;
             root.draw(&Text::new(format!("n={c}"), (x0 + 30, y0 + 68), font(13)))
                 .map_err(err)?;
         }
-        root.draw(&Text::new(labels[i].clone(), (8, top + i as i32 * cell + 45), font(15)))
-            .map_err(err)?;
+        root.draw(&Text::new(
+            labels[i].clone(),
+            (8, top + i as i32 * cell + 45),
+            font(15),
+        ))
+        .map_err(err)?;
     }
     for (j, l) in labels.iter().enumerate() {
-        root.draw(&Text::new(l.clone(), (left + j as i32 * cell + 12, top - 10), font(14)))
-            .map_err(err)?;
+        root.draw(&Text::new(
+            l.clone(),
+            (left + j as i32 * cell + 12, top - 10),
+            font(14),
+        ))
+        .map_err(err)?;
     }
     root.draw(&Text::new(
         "rows: true class (normalised); background row = detections of nothing, column = missed berries",
@@ -82,6 +112,7 @@ pub fn confusion(path: &Path, title: &str, classes: &[&str], counts: &[Vec<u32>]
         font(12),
     ))
     .map_err(err)?;
-    root.present().with_context(|| format!("writing {}", path.display()))?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }

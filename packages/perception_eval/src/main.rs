@@ -43,10 +43,15 @@ struct Cli {
 
 #[derive(clap::Args, Debug, Clone)]
 struct Models {
-    #[arg(long, default_value = "models/detector/strawberry_rgb.onnx")]
+    /// The RGB model of the comparison (thesis: MaskRCNN).
+    #[arg(long, default_value = "models/detector/strawberry_rgb_e10.onnx")]
     rgb_model: PathBuf,
-    #[arg(long, default_value = "models/detector/strawberry_rgbd.onnx")]
+    /// The RGB-D model trained with the same recipe (thesis: MaskRCNN-D).
+    #[arg(long, default_value = "models/detector/strawberry_rgbd_e10.onnx")]
     rgbd_model: PathBuf,
+    /// The RGB-D model the stack deploys (longer training), reported beside the comparison.
+    #[arg(long, default_value = "models/detector/strawberry_rgbd.onnx")]
+    deployed_model: Option<PathBuf>,
     #[arg(long, default_value = "models/widest_region/widest_region.onnx")]
     regressor: PathBuf,
 }
@@ -191,13 +196,13 @@ fn render_scenes(s: &Scenes) -> anyhow::Result<Vec<Scene>> {
 
 /// Detections of one model on every scene: (scene, class, score, mask, bbox).
 struct Detected {
-    name: &'static str,
+    name: String,
     predictions: Vec<Prediction>,
     boxes: Vec<[f64; 4]>,
     seconds_per_frame: f64,
 }
 
-fn detect_all(name: &'static str, path: &PathBuf, scenes: &[Scene]) -> anyhow::Result<Detected> {
+fn detect_all(name: &str, path: &PathBuf, scenes: &[Scene]) -> anyhow::Result<Detected> {
     // A low threshold so COCO mAP sees the whole precision-recall curve; the thesis's
     // tables filter at 0.8 themselves.
     let mut detector = Detector::load(
@@ -208,7 +213,7 @@ fn detect_all(name: &'static str, path: &PathBuf, scenes: &[Scene]) -> anyhow::R
         },
     )
     .with_context(|| format!("the {name} model"))?;
-    let bar = indicatif::ProgressBar::new(scenes.len() as u64).with_message(name);
+    let bar = indicatif::ProgressBar::new(scenes.len() as u64).with_message(name.to_string());
     let (mut predictions, mut boxes) = (Vec::new(), Vec::new());
     let started = Instant::now();
     for (i, s) in scenes.iter().enumerate() {
@@ -231,7 +236,7 @@ fn detect_all(name: &'static str, path: &PathBuf, scenes: &[Scene]) -> anyhow::R
     }
     bar.finish_and_clear();
     Ok(Detected {
-        name,
+        name: name.to_string(),
         predictions,
         boxes,
         seconds_per_frame: started.elapsed().as_secs_f64() / scenes.len().max(1) as f64,
@@ -256,13 +261,19 @@ fn fmt(v: Option<f64>) -> String {
     v.map_or("  -  ".into(), |v| format!("{v:.3}"))
 }
 
+/// A berry to locate the widest region of: (scene, mask, box it was found with, ground-truth
+/// widest region, ground-truth box).
+type WidestCase<'a> = (usize, &'a Mask, [f64; 4], [f64; 2], [f64; 4]);
+/// (predicted, true) in normalised crop coordinates.
+type Pairs = Vec<([f64; 2], [f64; 2])>;
+
 /// Widest-region errors (normalised in the ground truth's expanded box) of ContourMax and the
 /// regressor on `berries` = (scene, mask, box, ground-truth widest).
 fn widest_errors(
     scenes: &[Scene],
-    berries: &[(usize, &Mask, [f64; 4], [f64; 2], [f64; 4])],
+    berries: &[WidestCase<'_>],
     regressor: &mut Regressor,
-) -> anyhow::Result<(Vec<([f64; 2], [f64; 2])>, Vec<([f64; 2], [f64; 2])>)> {
+) -> anyhow::Result<(Pairs, Pairs)> {
     let mut contour = Vec::new();
     let mut learned = Vec::new();
     let crops: Vec<RgbImage> = berries
@@ -289,7 +300,9 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
     let started = Instant::now();
     let scenes = render_scenes(s)?;
     let truths = truths_of(&scenes);
-    let counts: Vec<usize> = (0..3).map(|c| truths.iter().filter(|t| t.class == c).count()).collect();
+    let counts: Vec<usize> = (0..3)
+        .map(|c| truths.iter().filter(|t| t.class == c).count())
+        .collect();
     println!(
         "test set: seed {}, {} scenes, {} berries (ripe {}, unripe {}, affected {}), occlusion {}, light {}",
         s.seed,
@@ -301,16 +314,21 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
         s.occlusion,
         s.light
     );
-    let detected = [
+    let mut detected = vec![
         detect_all("RGB", &models.rgb_model, &scenes)?,
         detect_all("RGB-D", &models.rgbd_model, &scenes)?,
     ];
-    let mut regressor = Regressor::load(&models.regressor).context("the widest-region regressor")?;
+    if let Some(path) = models.deployed_model.as_ref().filter(|p| p.exists()) {
+        detected.push(detect_all("RGB-D deployed", path, &scenes)?);
+    }
+    let mut regressor =
+        Regressor::load(&models.regressor).context("the widest-region regressor")?;
 
-    let mut summary = serde_json::json!({"seed": s.seed, "scenes": scenes.len(), "berries": truths.len()});
+    let mut summary =
+        serde_json::json!({"seed": s.seed, "scenes": scenes.len(), "berries": truths.len()});
     println!("\nTable 6.1 — AP per class (confidence >= 0.8, mask IoU 0.50:0.05:0.75)");
     println!("                 ripe   unripe affected |  thesis (Simulated): ripe unripe");
-    let thesis_ap = [[0.82, 0.79], [0.94, 0.89]];
+    let thesis_ap = [[0.82, 0.79], [0.94, 0.89], [0.94, 0.89]];
     let mut maps = Vec::new();
     for (k, d) in detected.iter().enumerate() {
         let m = Matcher::new(&d.predictions, &truths);
@@ -320,7 +338,7 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
         let coco: Vec<f64> = (0..3).filter_map(|c| m.coco_ap(c)).collect();
         let coco_map = coco.iter().sum::<f64>() / coco.len().max(1) as f64;
         println!(
-            "  {:<6} ours  {}  {}  {}   |  {:.2} {:.2}",
+            "  {:<15} {}  {}  {}   |  {:.2} {:.2}",
             d.name,
             fmt(aps[0]),
             fmt(aps[1]),
@@ -330,20 +348,42 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
         );
         maps.push((map, coco_map));
         let confusion = m.confusion(3, THESIS_MIN_SCORE, 0.5);
-        let png = out.join(format!("confusion_{}.png", d.name.to_lowercase().replace('-', "")));
+        let png = out.join(format!(
+            "confusion_{}.png",
+            d.name.to_lowercase().replace(['-', ' '], "")
+        ));
         std::fs::create_dir_all(out)?;
-        figures::confusion(&png, &format!("{} detector, confidence >= 0.8, IoU >= 0.5", d.name), &CLASSES, &confusion)?;
-        summary[d.name] = serde_json::json!({
+        figures::confusion(
+            &png,
+            &format!("{} detector, confidence >= 0.8, IoU >= 0.5", d.name),
+            &CLASSES,
+            &confusion,
+        )?;
+        summary[d.name.as_str()] = serde_json::json!({
             "ap": aps, "map": map, "coco_mask_map": coco_map, "confusion": confusion,
             "seconds_per_frame": d.seconds_per_frame,
         });
     }
-    println!("\nTable 6.2 — mAP                     ours   thesis (Simulated) | COCO mask mAP@[.50:.95]");
-    println!("  MaskRCNN   -> RGB model           {:.3}  0.81               | {:.3}", maps[0].0, maps[0].1);
-    println!("  MaskRCNN-D -> RGB-D model         {:.3}  0.92               | {:.3}", maps[1].0, maps[1].1);
+    println!(
+        "\nTable 6.2 — mAP                     ours   thesis (Simulated) | COCO mask mAP@[.50:.95]"
+    );
+    println!(
+        "  MaskRCNN   -> RGB model           {:.3}  0.81               | {:.3}",
+        maps[0].0, maps[0].1
+    );
+    println!(
+        "  MaskRCNN-D -> RGB-D model         {:.3}  0.92               | {:.3}",
+        maps[1].0, maps[1].1
+    );
+    if let Some(m) = maps.get(2) {
+        println!(
+            "  RGB-D deployed (longer training)  {:.3}  0.92               | {:.3}",
+            m.0, m.1
+        );
+    }
 
     // Table 6.3: ground-truth masks and boxes.
-    let gt_berries: Vec<(usize, &Mask, [f64; 4], [f64; 2], [f64; 4])> = scenes
+    let gt_berries: Vec<WidestCase<'_>> = scenes
         .iter()
         .enumerate()
         .flat_map(|(i, sc)| {
@@ -355,13 +395,18 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
     let (contour, learned) = widest_errors(&scenes, &gt_berries, &mut regressor)?;
     let size = CROP_SIZE as f64;
     let (c63, r63) = (widest_rmse(&contour, size), widest_rmse(&learned, size));
-    println!("\nTable 6.3 — widest-region RMSE standalone (ground-truth masks), px of a 224 x 224 crop, {} berries", gt_berries.len());
+    println!(
+        "\nTable 6.3 — widest-region RMSE standalone (ground-truth masks), px of a 224 x 224 crop, {} berries",
+        gt_berries.len()
+    );
     println!("              ours     thesis (Simulated)");
     println!("  ContourMax  {}   12.47", fmt(c63));
     println!("  regressor   {}   10.21 (VGG-WSCNN)", fmt(r63));
 
     // Table 6.4: detections (confidence >= 0.8) matched to the ground truth at IoU >= 0.5.
-    println!("\nTable 6.4 — pipelines, RMSE px (detections >= 0.8 matched to ground truth at mask IoU >= 0.5)");
+    println!(
+        "\nTable 6.4 — pipelines, RMSE px (detections >= 0.8 matched to ground truth at mask IoU >= 0.5)"
+    );
     let thesis_64 = [26.08, 21.74, 12.84, 11.30];
     let mut pipes = Vec::new();
     for d in &detected {
@@ -393,12 +438,40 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
         pipes.push((widest_rmse(&c, size), matched.len()));
         pipes.push((widest_rmse(&r, size), matched.len()));
     }
-    let names = ["RGB + ContourMax", "RGB + regressor", "RGB-D + ContourMax", "RGB-D + regressor"];
+    let names = [
+        "RGB + ContourMax",
+        "RGB + regressor",
+        "RGB-D + ContourMax",
+        "RGB-D + regressor",
+        "RGB-D deployed + ContourMax",
+        "RGB-D deployed + regressor",
+    ];
+    let thesis_64 = [
+        thesis_64[0],
+        thesis_64[1],
+        thesis_64[2],
+        thesis_64[3],
+        thesis_64[2],
+        thesis_64[3],
+    ];
     for (k, (name, (rmse, n))) in names.iter().zip(&pipes).enumerate() {
-        println!("  Pipe {} {:<20} {}  (thesis {:.2}; {} berries)", k + 1, name, fmt(*rmse), thesis_64[k], n);
+        println!(
+            "  Pipe {} {:<28} {}  (thesis {:.2}; {} berries)",
+            k + 1,
+            name,
+            fmt(*rmse),
+            thesis_64[k],
+            n
+        );
     }
-    summary["table_6_3"] = serde_json::json!({"contour_max": c63, "regressor": r63, "berries": gt_berries.len()});
-    summary["table_6_4"] = serde_json::json!(pipes.iter().map(|(r, n)| serde_json::json!({"rmse": r, "berries": n})).collect::<Vec<_>>());
+    summary["table_6_3"] =
+        serde_json::json!({"contour_max": c63, "regressor": r63, "berries": gt_berries.len()});
+    summary["table_6_4"] = serde_json::json!(
+        pipes
+            .iter()
+            .map(|(r, n)| serde_json::json!({"rmse": r, "berries": n}))
+            .collect::<Vec<_>>()
+    );
     let path = out.join("perception_eval.json");
     std::fs::write(&path, serde_json::to_string_pretty(&summary)?)?;
     println!(
@@ -411,7 +484,12 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
 
 /// ultralytics' predictor on the same frames (PNG; RGB-D as RGBA with the depth channel in alpha,
 /// which OpenCV reads as B, G, R, D like training did): milliseconds per frame.
-fn python_peer(python: &std::path::Path, model: &std::path::Path, scenes: &[Scene], rgbd: bool) -> anyhow::Result<f64> {
+fn python_peer(
+    python: &std::path::Path,
+    model: &std::path::Path,
+    scenes: &[Scene],
+    rgbd: bool,
+) -> anyhow::Result<f64> {
     let dir = std::env::temp_dir().join(format!("perception_bench_{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let mut files = Vec::new();
@@ -443,11 +521,17 @@ fn python_peer(python: &std::path::Path, model: &std::path::Path, scenes: &[Scen
     );
     let text = String::from_utf8_lossy(&out.stdout);
     let line = text.lines().last().unwrap_or_default();
-    let v: serde_json::Value = serde_json::from_str(line).with_context(|| format!("peer said {text}"))?;
+    let v: serde_json::Value =
+        serde_json::from_str(line).with_context(|| format!("peer said {text}"))?;
     v["ms_per_frame"].as_f64().context("ms_per_frame")
 }
 
-fn bench(models: &Models, frames: u32, seed: u64, python: Option<&std::path::Path>) -> anyhow::Result<()> {
+fn bench(
+    models: &Models,
+    frames: u32,
+    seed: u64,
+    python: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
     let scenes = render_scenes(&Scenes {
         seed,
         scenes: frames.min(10),
@@ -461,16 +545,39 @@ fn bench(models: &Models, frames: u32, seed: u64, python: Option<&std::path::Pat
         ..Default::default()
     };
     let k = sim::intrinsics();
-    for (name, path) in [("RGB", &models.rgb_model), ("RGB-D", &models.rgbd_model)] {
-        let mut detector = Detector::load(path, DecodeConfig { confidence: 0.5, ..Default::default() })?;
+    let deployed = models.deployed_model.clone().filter(|p| p.exists());
+    let mut list = vec![("RGB", &models.rgb_model), ("RGB-D", &models.rgbd_model)];
+    if let Some(p) = deployed.as_ref() {
+        list.push(("RGB-D deployed", p));
+    }
+    for (name, path) in list {
+        let mut detector = Detector::load(
+            path,
+            DecodeConfig {
+                confidence: 0.5,
+                ..Default::default()
+            },
+        )?;
         // Messages as the node receives them.
         let messages: Vec<_> = scenes
             .iter()
             .map(|s| {
-                let color = camera::rgb8_image(header.clone(), s.rgb.width(), s.rgb.height(), s.rgb.as_raw().clone())
-                    .expect("rgb8");
-                let depth = camera::depth_16uc1_mm(header.clone(), s.rgb.width(), s.rgb.height(), &s.depth_m, 0.0, 65.0)
-                    .expect("16UC1");
+                let color = camera::rgb8_image(
+                    header.clone(),
+                    s.rgb.width(),
+                    s.rgb.height(),
+                    s.rgb.as_raw().clone(),
+                )
+                .expect("rgb8");
+                let depth = camera::depth_16uc1_mm(
+                    header.clone(),
+                    s.rgb.width(),
+                    s.rgb.height(),
+                    &s.depth_m,
+                    0.0,
+                    65.0,
+                )
+                .expect("16UC1");
                 (color, depth)
             })
             .collect();
@@ -478,10 +585,16 @@ fn bench(models: &Models, frames: u32, seed: u64, python: Option<&std::path::Pat
             let (color, depth) = &messages[i % messages.len()];
             let c = camera::decode_image(color)?;
             let d = camera::decode_image(depth)?;
-            let (camera::Pixels::Rgb8(rgb), camera::Pixels::DepthM(dm)) = (c.pixels, d.pixels) else {
+            let (camera::Pixels::Rgb8(rgb), camera::Pixels::DepthM(dm)) = (c.pixels, d.pixels)
+            else {
                 anyhow::bail!("encodings");
             };
-            let frame = Frame { width: c.width, height: c.height, rgb: &rgb, depth_m: Some(&dm) };
+            let frame = Frame {
+                width: c.width,
+                height: c.height,
+                rgb: &rgb,
+                depth_m: Some(&dm),
+            };
             let dets = detector.detect(&frame, Some(&k))?;
             let msg = detector::output::detection_array(&header, c.width, c.height, "bench", &dets);
             Ok(interfaces::cdr::to_vec(&msg)?.len())
@@ -511,7 +624,11 @@ fn bench(models: &Models, frames: u32, seed: u64, python: Option<&std::path::Pat
     let mut regressor = Regressor::load(&models.regressor)?;
     let crops: Vec<RgbImage> = scenes
         .iter()
-        .flat_map(|s| s.truths.iter().map(|t| ExpandedBox::of(t.bbox).crop(&s.rgb)))
+        .flat_map(|s| {
+            s.truths
+                .iter()
+                .map(|t| ExpandedBox::of(t.bbox).crop(&s.rgb))
+        })
         .take(16)
         .collect();
     for batch in [1usize, 8] {
@@ -519,12 +636,18 @@ fn bench(models: &Models, frames: u32, seed: u64, python: Option<&std::path::Pat
         let started = Instant::now();
         let mut done = 0;
         while done < n {
-            let group: Vec<RgbImage> = (0..batch).map(|j| crops[(done + j) % crops.len()].clone()).collect();
+            let group: Vec<RgbImage> = (0..batch)
+                .map(|j| crops[(done + j) % crops.len()].clone())
+                .collect();
             regressor.predict(&group)?;
             done += batch;
         }
         let per = started.elapsed().as_secs_f64() / done as f64;
-        println!("widest-region regressor, batch {batch}: {:.2} ms/crop = {:.0} crops/s", per * 1e3, 1.0 / per);
+        println!(
+            "widest-region regressor, batch {batch}: {:.2} ms/crop = {:.0} crops/s",
+            per * 1e3,
+            1.0 / per
+        );
     }
     let started = Instant::now();
     let mut n = 0;
@@ -535,13 +658,21 @@ fn bench(models: &Models, frames: u32, seed: u64, python: Option<&std::path::Pat
         }
     }
     let per = started.elapsed().as_secs_f64() / n.max(1) as f64;
-    println!("ContourMax: {:.3} ms/berry = {:.0} berries/s", per * 1e3, 1.0 / per);
+    println!(
+        "ContourMax: {:.3} ms/berry = {:.0} berries/s",
+        per * 1e3,
+        1.0 / per
+    );
     Ok(())
 }
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
-        Command::Tables { models, scenes, out } => tables(&models, &scenes, &out),
+        Command::Tables {
+            models,
+            scenes,
+            out,
+        } => tables(&models, &scenes, &out),
         Command::Bench {
             models,
             frames,
