@@ -402,7 +402,7 @@ fn run_node() -> anyhow::Result<()> {
                 Ok(None) => {}
                 Err(e) => {
                     faults.failed += 1;
-                    tracing::warn!("frame skipped: {e}");
+                    tracing::warn!("frame skipped: {e:#}");
                 }
             }
             busy += started.elapsed();
