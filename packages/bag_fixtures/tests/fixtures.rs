@@ -23,20 +23,20 @@ fn read(dir: &std::path::Path) -> Vec<bag::BagMessage> {
 
 #[test]
 fn same_scene_same_bytes_and_the_topics_a_d435_gives() {
-    let tmp = tempfile::tempdir().unwrap();
+    // Two directories of the same name: the bag's file name is part of its metadata.
+    let (ta, tb) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let s = &SCENES[0];
-    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    let (a, b) = (ta.path().join(s.name), tb.path().join(s.name));
     let wa = write_bag(s, &a).unwrap();
     let wb = write_bag(s, &b).unwrap();
     assert_eq!(wa, wb);
-    let bytes = |d: &std::path::Path| {
-        std::fs::read(d.join(format!(
-            "{}_0.mcap",
-            d.file_name().unwrap().to_str().unwrap()
-        )))
-        .unwrap()
-    };
-    assert_eq!(bytes(&a), bytes(&b), "same scene, same bytes");
+    for file in [format!("{}_0.mcap", s.name), "metadata.yaml".to_owned()] {
+        let (x, y) = (
+            std::fs::read(a.join(&file)).unwrap(),
+            std::fs::read(b.join(&file)).unwrap(),
+        );
+        assert!(x == y, "same scene, same bytes: {file} differs");
+    }
     assert!(wa.bytes < 8_000_000, "a few MB: {}", wa.bytes);
 
     let msgs = read(&a);
@@ -79,12 +79,21 @@ fn same_scene_same_bytes_and_the_topics_a_d435_gives() {
         .chunks(2)
         .map(|c| u16::from_le_bytes([c[0], c[1]]))
         .collect();
-    let centre = mm[240 * 640 + 320];
-    // The camera faces the berry's widest region at rho: the image centre sees it.
+    // The faced berry is in view where the camera's pose and intrinsics put it, at its depth.
+    let (sim, berry_id, _) = build(s).unwrap();
+    let berry = sim.world.berries.iter().find(|b| b.id == berry_id).unwrap();
+    let c = berry.widest_centre();
+    let cam = sim.frame_pose(sim::COLOR_OPTICAL_FRAME).unwrap();
+    let p = cam.inverse() * nalgebra::Point3::new(c[0], c[1], c[2]);
+    let (u, v) = sim::intrinsics()
+        .project([p.x, p.y, p.z])
+        .expect("faced berry in view");
+    let seen = mm[v as usize * 640 + u as usize] as f64 / 1000.0;
     assert!(
-        (centre as f64 / 1000.0 - s.rho).abs() < 0.03,
-        "centre depth {centre} mm, rho {}",
-        s.rho
+        (seen - p.z).abs() < berry.diameter.max(berry.length),
+        "berry centre at {:.3} m, depth image {seen:.3} m at ({u:.0}, {v:.0}); diameter {:.3} m",
+        p.z,
+        berry.diameter
     );
     let info: CameraInfo =
         interfaces::cdr::from_bytes(&by_topic["/camera/camera/color/camera_info"][0].data).unwrap();
