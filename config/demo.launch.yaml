@@ -1,5 +1,6 @@
 # The simulated inspection demo (`cargo xtask demo`): the sim and the whole stack, each node its
-# own process, as `ros2 launch` would start them. Paths are relative to this directory.
+# own process, as `ros2 launch` would start them. Nodes run in the repository root, so
+# model paths are relative to it (params_files would be relative to this directory).
 shutdown_timeout: 15
 env: {RUST_LOG: info}
 nodes:
@@ -14,14 +15,14 @@ nodes:
   - package: detector
     name: detector
     parameters:
-      model: ../models/detector/strawberry_rgbd.onnx
+      model: models/detector/strawberry_rgbd.onnx
       confidence: 0.5
   - package: widest_region
     name: widest_region
     parameters:
       method: regressor
-      model: ../models/widest_region/widest_region.onnx
+      model: models/widest_region/widest_region.onnx
   - package: servo
     name: servo
     parameters:
-      model_path: ../models/accuracy/accuracy.onnx
+      model_path: models/accuracy/accuracy.onnx

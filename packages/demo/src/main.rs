@@ -84,7 +84,13 @@ fn main() -> anyhow::Result<()> {
     }
     let mut node = Node::<NoParams>::from_args("inspect_client", args)?;
     let debug = node.subscription::<Image>("/strawberry/debug_image", QosClass::SensorData)?;
-    let mut client = ActionClient::<Inspect>::new(&mut node, &cli.action)?;
+    // The servo node may still be loading its model: give the goal a minute to be answered.
+    let mut client = ActionClient::<Inspect>::new(&mut node, &cli.action)?.with_timing(
+        node_runtime::ClientTiming {
+            goal_timeout: Duration::from_secs(90),
+            ..Default::default()
+        },
+    );
 
     let goal = Inspect_Goal {
         track_ids: cli.track_ids.clone(),

@@ -64,3 +64,44 @@ fn deprojecting_a_depth_pixel_through_camera_info_lands_on_the_surface() {
     }
     assert_eq!(checked, 4);
 }
+
+/// Berries are meshes: their triangles must face outwards, or the renderer culls the near side
+/// and depth reads the far side of the berry while rays (and the range finders) hit the near
+/// one. Rendered depth and mj_ray must agree on the berry the camera faces.
+#[test]
+#[ignore = "known defect: the berry mesh's triangles wind inwards (sim/src/world.rs berry_mesh_data), so \
+            depth reads the far side; the fix changes every render and lands with retrained models"]
+fn rendered_depth_on_a_berry_agrees_with_a_ray() {
+    let mut sim = sim::Sim::new(1, &sim::world::WorldParams::default()).unwrap();
+    let berry = sim.world.berries[2].clone();
+    let q = sim.facing(berry.widest_centre(), 0.28).expect("reachable");
+    sim.set_arm_positions(&q);
+    let frame = sim.render().unwrap();
+    let camera = sim.frame_pose(sim::COLOR_OPTICAL_FRAME).unwrap();
+    let k = sim::intrinsics();
+    let owner = sim.berry_of_geom().to_vec();
+    let mut checked = 0;
+    for v in (0..frame.height).step_by(7) {
+        for u in (0..frame.width).step_by(7) {
+            let i = v * frame.width + u;
+            let g = frame.geom[i];
+            if g < 0 || owner[g as usize] != Some(berry.id) {
+                continue;
+            }
+            let ray_cam = k.deproject(u as f64, v as f64, 1.0);
+            let dir = camera.rotation * nalgebra::Vector3::new(ray_cam[0], ray_cam[1], ray_cam[2]);
+            let origin = nalgebra::Point3::from(camera.translation.vector);
+            let Some(t) = sim.cast_ray(origin, dir, 2.0) else {
+                continue;
+            };
+            // t is in units of dir, whose optical-axis component is 1: t is z-depth.
+            let depth = frame.depth[i] as f64;
+            assert!(
+                (depth - t).abs() < 0.003,
+                "pixel ({u}, {v}): render {depth:.4} m, ray {t:.4} m"
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 20, "only {checked} berry pixels checked");
+}
