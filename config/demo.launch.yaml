@@ -12,6 +12,9 @@ nodes:
       # 10 Hz leaves CPU for the detector on a 2-core machine; the D435 default is 30.
       camera_rate_hz: 10.0
       publish_compressed: false
+      # Start looking at a cluster from 38 cm, so several berries are in view.
+      start_facing_berry: 4
+      start_distance: 0.38
   - package: detector
     name: detector
     parameters:

@@ -370,18 +370,43 @@ fn demo(method: &str) -> Result<()> {
         .stderr(record_log)
         .spawn()
         .context("starting the recorder")?;
-    let inspect = Command::new(bin.join("inspect"))
+    let mut inspect = Command::new(bin.join("inspect"))
         .current_dir(&root)
         .args(["--method", method, "--out"])
         .arg(&out)
-        .status();
+        .spawn()
+        .context("starting inspect")?;
+    // A node that dies ends the launcher: stop waiting for the inspection then.
+    let inspect = loop {
+        if let Some(status) = inspect.try_wait()? {
+            break status;
+        }
+        if let Some(status) = launch.try_wait()? {
+            let _ = inspect.kill();
+            let _ = inspect.wait();
+            interrupt(
+                &mut record,
+                "bag record",
+                std::time::Duration::from_secs(15),
+            );
+            let log = std::fs::read_to_string(out.join("launch.log")).unwrap_or_default();
+            let tail: Vec<&str> = log
+                .lines()
+                .filter(|l| l.contains("Error") || l.contains("launch:"))
+                .collect();
+            bail!(
+                "the stack stopped ({status}) before the inspection finished:\n{}",
+                tail.join("\n")
+            );
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    };
     interrupt(
         &mut record,
         "bag record",
         std::time::Duration::from_secs(15),
     );
     interrupt(&mut launch, "launch", std::time::Duration::from_secs(30));
-    let inspect = inspect.context("running inspect")?;
     let _ = Command::new(bin.join("bag"))
         .arg("info")
         .arg(out.join("bag"))
