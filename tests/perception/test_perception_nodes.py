@@ -205,16 +205,26 @@ def test_bad_input_is_rejected_and_the_node_keeps_running(stack):
     depth = peer.publisher("/bad/depth", T.Image, QOS_SENSOR)
     assert color.wait_matched(1, TIMEOUT) and depth.wait_matched(1, TIMEOUT), ctx(procs)
     w, h = 64, 48
+    # Each bad pair with the words its log line must carry. A pair is re-sent until its line
+    # appears: the node only works on the newest frame when several arrive at once, and the
+    # first best-effort sample after matching may be lost.
     cases = [
-        ("unsupported encoding", image("yuv422", w, h, bytes(w * h * 2), sec=1), image("16UC1", w, h, bytes(w * h * 2), sec=1)),
-        ("data shorter than step x height", image("rgb8", w, h, bytes(10), sec=2), image("16UC1", w, h, bytes(w * h * 2), sec=2)),
-        ("depth of another size", image("rgb8", w, h, bytes(w * h * 3), sec=3), image("16UC1", w // 2, h // 2, bytes(w * h // 2), sec=3)),
-        ("colour on the depth topic", image("rgb8", w, h, bytes(w * h * 3), sec=4), image("rgb8", w, h, bytes(w * h * 3), sec=4)),
+        ("yuv422", image("yuv422", w, h, bytes(w * h * 2), sec=1), image("16UC1", w, h, bytes(w * h * 2), sec=1)),
+        ("data has 10 bytes", image("rgb8", w, h, bytes(10), sec=2), image("16UC1", w, h, bytes(w * h * 2), sec=2)),
+        ("depth is 32x24, colour 64x48", image("rgb8", w, h, bytes(w * h * 3), sec=3),
+         image("16UC1", w // 2, h // 2, bytes(w * h // 2), sec=3)),
+        ("depth topic carries rgb8", image("rgb8", w, h, bytes(w * h * 3), sec=4), image("rgb8", w, h, bytes(w * h * 3), sec=4)),
     ]
-    for _, c, d in cases:
-        depth.write(d)
-        color.write(c)
-        time.sleep(0.3)
+    for words, c, d in cases:
+        for _ in range(5):
+            depth.write(d)
+            color.write(c)
+            deadline = time.monotonic() + 3.0
+            while words not in bad.text() and time.monotonic() < deadline:
+                time.sleep(0.2)
+            if words in bad.text():
+                break
+        assert words in bad.text(), f"no log line saying {words!r}{bad.context()}"
     # Colour whose depth never comes (RGB-D model): skipped, not guessed.
     color.write(image("rgb8", w, h, bytes(w * h * 3), sec=5))
     time.sleep(2.0)
@@ -222,16 +232,14 @@ def test_bad_input_is_rejected_and_the_node_keeps_running(stack):
     assert bad.alive(), f"detector died on bad input{bad.context()}"
     assert not got, f"detections published for bad input: {got}"
     # A good frame afterwards (NaN depth everywhere is valid input): it still works.
-    depth.write(image("32FC1", w, h, b"\x00\x00\xc0\x7f" * (w * h), sec=6))
-    color.write(image("rgb8", w, h, bytes(w * h * 3), sec=6))
-    try:
-        ok = out.wait(1, 60.0, what="detections after a good frame")
-    except R.PeerTimeout as e:
-        pytest.fail(f"{e}{bad.context()}")
+    ok = []
+    for _ in range(6):
+        depth.write(image("32FC1", w, h, b"\x00\x00\xc0\x7f" * (w * h), sec=6))
+        color.write(image("rgb8", w, h, bytes(w * h * 3), sec=6))
+        try:
+            ok = out.wait(1, 10.0, what="detections after a good frame")
+            break
+        except R.PeerTimeout:
+            continue
+    assert ok, f"no detections for a good frame after the bad ones{bad.context()}"
     assert ok[0].header.stamp.sec == 6 and ok[0].image_width == w
-    deadline = time.monotonic() + 15
-    text = bad.text()
-    while "frame skipped" not in text and time.monotonic() < deadline:
-        time.sleep(0.5)
-        text = bad.text()
-    assert "yuv422" in text and "depth is 32x24, colour 64x48" in text, bad.context()
