@@ -139,18 +139,7 @@ fn render_scenes(s: &Scenes) -> anyhow::Result<Vec<Scene>> {
         sim.set_arm_positions(&q);
         let frame = sim.render()?;
         let instances = sim::export::instances(&sim, &frame)?;
-        let owner = sim.berry_of_geom().to_vec();
-        let mut pixels: std::collections::BTreeMap<u32, Vec<(u32, u32)>> = Default::default();
-        for (i, g) in frame.geom.iter().enumerate() {
-            if *g >= 0
-                && let Some(b) = owner[*g as usize]
-            {
-                pixels
-                    .entry(b)
-                    .or_default()
-                    .push(((i % frame.width) as u32, (i / frame.width) as u32));
-            }
-        }
+        let pixels = sim::export::berry_pixels(&sim, &frame);
         let truths = instances
             .iter()
             .filter(|i| i.polygon.len() >= 3)

@@ -73,12 +73,9 @@ pub struct Instance {
 }
 
 /// Instances of `frame`, from the segmentation and the world's geometry.
-pub fn instances(sim: &Sim, frame: &Frame) -> Result<Vec<Instance>, SimError> {
+/// The visible pixels of every berry in `frame`, by berry id: one pass over the segmentation.
+pub fn berry_pixels(sim: &Sim, frame: &Frame) -> std::collections::BTreeMap<u32, Vec<(u32, u32)>> {
     let owner = sim.berry_of_geom();
-    let camera = sim.frame_pose(COLOR_OPTICAL_FRAME)?;
-    let k = crate::intrinsics();
-    let intrinsics = [k.fx, k.fy, k.cx, k.cy];
-    // One pass over the segmentation sorts every pixel to its berry.
     let mut pixels: std::collections::BTreeMap<u32, Vec<(u32, u32)>> = Default::default();
     for (i, g) in frame.geom.iter().enumerate() {
         if let Some(Some(berry)) = (*g >= 0).then(|| owner[*g as usize]) {
@@ -88,6 +85,14 @@ pub fn instances(sim: &Sim, frame: &Frame) -> Result<Vec<Instance>, SimError> {
                 .push(((i % frame.width) as u32, (i / frame.width) as u32));
         }
     }
+    pixels
+}
+
+pub fn instances(sim: &Sim, frame: &Frame) -> Result<Vec<Instance>, SimError> {
+    let camera = sim.frame_pose(COLOR_OPTICAL_FRAME)?;
+    let k = crate::intrinsics();
+    let intrinsics = [k.fx, k.fy, k.cx, k.cy];
+    let pixels = berry_pixels(sim, frame);
     let mut out = Vec::new();
     for berry in &sim.world.berries {
         let Some(points) = pixels
