@@ -565,7 +565,9 @@ fn material_of(berry: &Berry) -> String {
 }
 
 /// The berry mesh attributes (unit largest radius and unit length, calyx at the origin, tip at
-/// -z), with texture coordinates so the achene texture wraps around it.
+/// -z), with texture coordinates so the achene texture wraps around it. Triangles wind
+/// counter-clockwise seen from outside: the renderer culls back faces, so inward winding would
+/// show the far side of the berry (and its depth) instead of the near one.
 fn berry_mesh_data(shape: usize) -> String {
     const RINGS: usize = 18;
     const SEGMENTS: usize = 20;
@@ -590,12 +592,12 @@ fn berry_mesh_data(shape: usize) -> String {
     let _ = write!(texcoord, "0.5 1");
     let at = |ring: usize, seg: usize| 1 + (ring - 1) * SEGMENTS + seg % SEGMENTS;
     for seg in 0..SEGMENTS {
-        let _ = write!(face, "0 {} {} ", at(1, seg + 1), at(1, seg));
+        let _ = write!(face, "0 {} {} ", at(1, seg), at(1, seg + 1));
         let _ = write!(
             face,
             "{tip} {} {} ",
-            at(RINGS - 1, seg),
-            at(RINGS - 1, seg + 1)
+            at(RINGS - 1, seg + 1),
+            at(RINGS - 1, seg)
         );
     }
     for ring in 1..RINGS - 1 {
@@ -606,7 +608,7 @@ fn berry_mesh_data(shape: usize) -> String {
                 at(ring + 1, seg),
                 at(ring + 1, seg + 1),
             );
-            let _ = write!(face, "{a} {b} {d} {a} {d} {c} ");
+            let _ = write!(face, "{a} {d} {b} {a} {c} {d} ");
         }
     }
     format!(

@@ -69,8 +69,6 @@ fn deprojecting_a_depth_pixel_through_camera_info_lands_on_the_surface() {
 /// and depth reads the far side of the berry while rays (and the range finders) hit the near
 /// one. Rendered depth and mj_ray must agree on the berry the camera faces.
 #[test]
-#[ignore = "known defect: the berry mesh's triangles wind inwards (sim/src/world.rs berry_mesh_data), so \
-            depth reads the far side; the fix changes every render and lands with retrained models"]
 fn rendered_depth_on_a_berry_agrees_with_a_ray() {
     let mut sim = sim::Sim::new(1, &sim::world::WorldParams::default()).unwrap();
     let berry = sim.world.berries[2].clone();
