@@ -57,6 +57,8 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("models/detector"))
     ap.add_argument("--tag", default="", help="suffix of the run and model names (e.g. _e10)")
+    ap.add_argument("--weights", type=Path, help="start from this checkpoint (.pt) instead of random weights")
+    ap.add_argument("--hours", type=float, help="train for this long instead of --epochs (ultralytics fits the schedule)")
     ap.add_argument("--export-only", type=Path, help="skip training: validate and export this run's best.pt")
     args = ap.parse_args()
 
@@ -74,8 +76,9 @@ def main() -> None:
         best_pt = args.export_only / "weights" / "best.pt"
         train_s = float("nan")
     else:
-        model = YOLO(args.model)
-        model.train(
+        model = YOLO(str(args.weights)) if args.weights else YOLO(args.model)
+        extra = {"time": args.hours} if args.hours else {}
+        model.train(**extra,
             data=str(data_yaml), imgsz=args.imgsz, epochs=args.epochs, batch=args.batch, seed=args.seed,
             deterministic=True, device="cpu", workers=args.workers, plots=False, amp=False, cache="ram",
             project=str(Path("runs").resolve()), name=name, exist_ok=True, verbose=False, patience=0,
@@ -89,7 +92,8 @@ def main() -> None:
     target = args.out / f"{name}.onnx"
     shutil.copyfile(onnx_path, target)
     summary = {
-        "model": args.model, "channels": args.channels, "imgsz": args.imgsz, "epochs": args.epochs,
+        "model": args.model, "init_weights": str(args.weights) if args.weights else None,
+        "hours": args.hours, "channels": args.channels, "imgsz": args.imgsz, "epochs": args.epochs,
         "batch": args.batch, "seed": args.seed, "data": str(args.data), "train_seconds": None if train_s != train_s else round(train_s),
         "val_mask_map50_95": float(metrics.seg.map), "val_mask_map50": float(metrics.seg.map50),
         "val_box_map50_95": float(metrics.box.map),

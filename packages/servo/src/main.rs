@@ -25,7 +25,8 @@ use interfaces::strawberry_interfaces::msg::{BerryInspection, StrawberryDetectio
 use node_runtime::{Node, NodeParams};
 use serde::{Deserialize, Serialize};
 use servoing::{
-    AccuracyModel, GbsConfig, NgvsConfig, OnnxAccuracyModel, PbvsConfig, ServoError, Step,
+    AccuracyModel, GbsConfig, NgvsConfig, NgvsSelection, OnnxAccuracyModel, PbvsConfig, ServoError,
+    Step,
 };
 
 use crate::io::{Io, RosRobot, Timing};
@@ -43,6 +44,12 @@ pub struct Params {
     /// NGVS: gradient threshold and iterations.
     gradient_threshold: f64,
     max_iterations: i64,
+    /// NGVS end pose: "consensus" (mean prediction of every image on the way) or "own" (the
+    /// thesis's rule: each pose's own prediction).
+    ngvs_selection: String,
+    /// GBS moves only when its best displacement beats staying by this predicted margin
+    /// (-1: always move, as the thesis).
+    gbs_min_gain: f64,
     /// Seconds to let the arm settle before observing or reading the spectrometer.
     settle_time: f64,
     /// A fresh widest-region message must come within this after a move, s.
@@ -65,6 +72,8 @@ impl Default for Params {
             track_gate: p.gate,
             gradient_threshold: n.threshold,
             max_iterations: n.max_iterations as i64,
+            ngvs_selection: "consensus".into(),
+            gbs_min_gain: GbsConfig::default().min_gain,
             settle_time: 0.3,
             observe_timeout: 3.0,
             speed_fraction: 0.3,
@@ -96,11 +105,32 @@ impl NodeParams for Params {
         if !self.settle_time.is_finite() || self.settle_time < 0.0 {
             return Err("settle_time must be >= 0".into());
         }
+        self.selection()?;
+        self.gbs_config().validate().map_err(|e| e.to_string())?;
         Ok(())
     }
 
     fn read_only() -> &'static [&'static str] {
         &["model_path"]
+    }
+}
+
+impl Params {
+    fn selection(&self) -> Result<NgvsSelection, String> {
+        match self.ngvs_selection.as_str() {
+            "consensus" => Ok(NgvsSelection::Consensus),
+            "own" => Ok(NgvsSelection::Own),
+            other => Err(format!(
+                "ngvs_selection must be \"consensus\" or \"own\", got {other:?}"
+            )),
+        }
+    }
+
+    fn gbs_config(&self) -> GbsConfig {
+        GbsConfig {
+            min_gain: self.gbs_min_gain,
+            ..GbsConfig::default()
+        }
     }
 }
 
@@ -202,7 +232,7 @@ fn inspect_berry(
         (Inspect_Goal::METHOD_GBS, Some(model)) => servoing::gbs(
             robot,
             model as &mut dyn AccuracyModel,
-            &GbsConfig::default(),
+            &params.gbs_config(),
             &mut on_step,
         )
         .map(|g| Some((1, g.predicted))),
@@ -210,6 +240,8 @@ fn inspect_berry(
             let mut config = NgvsConfig {
                 max_iterations: params.max_iterations as usize,
                 threshold: params.gradient_threshold,
+                // Checked by validate() on load and on every set.
+                selection: params.selection().unwrap_or(NgvsSelection::Consensus),
                 ..NgvsConfig::default()
             };
             if goal.max_iterations > 0 {

@@ -18,6 +18,11 @@ pub struct GbsConfig {
     /// Grid points along x and y (thesis: 320 in all).
     pub nx: usize,
     pub ny: usize,
+    /// Move only when the best displacement's predicted accuracy beats the prediction for
+    /// staying (d = 0) by this much. The thesis always moves (-1: accuracies lie in [0, 1]);
+    /// a margin near the model's error keeps a good PBVS pose instead of trading it for an
+    /// overrated grid point.
+    pub min_gain: f64,
 }
 
 impl Default for GbsConfig {
@@ -28,6 +33,7 @@ impl Default for GbsConfig {
             half_y: 0.039,
             nx: 16,
             ny: 20,
+            min_gain: 0.05,
         }
     }
 }
@@ -36,6 +42,12 @@ impl GbsConfig {
     pub fn validate(&self) -> Result<()> {
         finite("gbs.half_x", self.half_x, true)?;
         finite("gbs.half_y", self.half_y, true)?;
+        if !(self.min_gain.is_finite() && self.min_gain >= -1.0) {
+            return Err(ServoError::Config(format!(
+                "gbs.min_gain {} must be a number >= -1 (-1: always move)",
+                self.min_gain
+            )));
+        }
         if self.nx < 2 || self.ny < 2 || self.nx * self.ny > 100_000 {
             return Err(ServoError::Config(format!(
                 "gbs grid {}x{} must have 2..=100000 points with at least 2 per axis",
@@ -64,6 +76,8 @@ pub struct GbsOutcome {
     pub predicted: f64,
     /// The model's accuracy for every grid displacement, in [`GbsConfig::grid`] order.
     pub grid: Vec<([f64; 2], f64)>,
+    /// The prediction for staying at the PBVS pose.
+    pub stay: f64,
 }
 
 /// From the PBVS pose (offset origin): observe, predict the grid, move to its best.
@@ -78,14 +92,20 @@ pub fn gbs(
         ServoError::Robot("GBS needs the view image and the observation has none".into())
     })?;
     let grid = config.grid();
-    let predictions = model.predict(&view, &grid)?;
-    if predictions.len() != grid.len() {
+    let mut asked = grid.clone();
+    asked.push([0.0, 0.0]);
+    let mut predictions = model.predict(&view, &asked)?;
+    if predictions.len() != asked.len() {
         return Err(ServoError::Model(format!(
             "{} predictions for {} displacements",
             predictions.len(),
-            grid.len()
+            asked.len()
         )));
     }
+    let stay = predictions
+        .pop()
+        .expect("asked for the stay prediction")
+        .accuracy;
     let mut ranked: Vec<(usize, f64)> = predictions
         .iter()
         .enumerate()
@@ -96,6 +116,24 @@ pub fn gbs(
         return Err(ServoError::Model("every predicted accuracy is NaN".into()));
     }
     ranked.sort_by(|a, b| b.1.total_cmp(&a.1));
+    if stay.is_finite() && ranked[0].1 < stay + config.min_gain {
+        report(
+            on_step,
+            Step::Gbs {
+                offset: [0.0, 0.0],
+                predicted: stay,
+            },
+        )?;
+        return Ok(GbsOutcome {
+            offset: [0.0, 0.0],
+            predicted: stay,
+            grid: grid
+                .into_iter()
+                .zip(predictions.iter().map(|p| p.accuracy))
+                .collect(),
+            stay,
+        });
+    }
     // The best predicted displacement the arm can reach: grid corners can lie outside the
     // workspace; after MAX_TRIES unreachable ones the last reason is returned.
     let mut last = String::new();
@@ -129,6 +167,7 @@ pub fn gbs(
             .into_iter()
             .zip(predictions.iter().map(|p| p.accuracy))
             .collect(),
+        stay,
     })
 }
 
@@ -216,5 +255,29 @@ mod tests {
             ..Default::default()
         };
         assert!(matches!(bad.validate(), Err(ServoError::Config(_))));
+    }
+
+    #[test]
+    fn stays_when_no_displacement_beats_staying_by_the_margin() {
+        let cell = std::rc::Rc::new(std::cell::Cell::new([0.0, 0.0]));
+        let mut robot = PlaneRobot::new([1.0, 0.0, 0.5]).sharing(cell.clone());
+        // The optimum is 1 mm away: every grid point (≥ 2 mm from the origin on each axis)
+        // predicts less than staying does.
+        let mut model = FieldModel::new([0.001, 0.0], cell.clone());
+        let out = gbs(&mut robot, &mut model, &GbsConfig::default(), &mut |_| {
+            go_on()
+        })
+        .unwrap();
+        assert_eq!(out.offset, [0.0, 0.0]);
+        assert!(out.stay > 0.99 && out.predicted == out.stay, "{out:?}");
+        assert!(robot.offsets.is_empty(), "no motion: {:?}", robot.offsets);
+        // The thesis's rule moves to the best grid point anyway.
+        let always = GbsConfig {
+            min_gain: -1.0,
+            ..Default::default()
+        };
+        let mut model = FieldModel::new([0.001, 0.0], cell.clone());
+        let out = gbs(&mut robot, &mut model, &always, &mut |_| go_on()).unwrap();
+        assert_ne!(out.offset, [0.0, 0.0]);
     }
 }

@@ -38,7 +38,7 @@ mod view;
 
 pub use gbs::{GbsConfig, GbsOutcome, gbs};
 pub use model::{AccuracyModel, DISPLACEMENT_UNIT_M, OnnxAccuracyModel, Prediction};
-pub use ngvs::{NgvsConfig, NgvsOutcome, NgvsStop, NgvsVisit, ngvs};
+pub use ngvs::{NgvsConfig, NgvsOutcome, NgvsSelection, NgvsStop, NgvsVisit, ngvs};
 pub use pbvs::{PbvsConfig, PbvsOutcome, pbvs, track};
 pub use view::{VIEW_SIDE, View, view_centre};
 

@@ -5,11 +5,18 @@
 //! model's displacement unit), until the gradient is small. The thesis's final pose is the
 //! visited one with the highest predicted accuracy; oscillation (steps that keep reversing or
 //! revisit a position) ends the loop early.
+//!
+//! Choosing the maximum of a handful of noisy predictions favours the one the model overrates
+//! most (the winner's curse): with the model's ~0.1 RMSE it often leaves a good PBVS pose for a
+//! worse one. [`NgvsSelection::Consensus`] scores every visited pose by the mean prediction of
+//! all the images taken on the way (image i predicts pose j at displacement p_j - p_i), which
+//! averages that noise out; [`NgvsSelection::Own`] is the thesis's rule.
 
 use serde::Deserialize;
 
 use crate::{
-    AccuracyModel, DISPLACEMENT_UNIT_M, OnStep, Result, Robot, ServoError, Step, finite, report,
+    AccuracyModel, DISPLACEMENT_UNIT_M, OnStep, Result, Robot, ServoError, Step, View, finite,
+    report,
 };
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -32,6 +39,18 @@ pub struct NgvsConfig {
     pub revisit: f64,
     /// The model's displacement unit, metres.
     pub unit: f64,
+    /// How the final pose is chosen among the visited ones.
+    pub selection: NgvsSelection,
+}
+
+/// Which visited pose NGVS ends at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NgvsSelection {
+    /// The thesis's rule: the highest accuracy predicted from the pose's own image.
+    Own,
+    /// The highest mean prediction over the images of every visited pose.
+    Consensus,
 }
 
 impl Default for NgvsConfig {
@@ -45,6 +64,7 @@ impl Default for NgvsConfig {
             reversals: 2,
             revisit: 0.0005,
             unit: DISPLACEMENT_UNIT_M,
+            selection: NgvsSelection::Consensus,
         }
     }
 }
@@ -84,13 +104,18 @@ pub struct NgvsVisit {
     pub predicted: f64,
     /// Per metre.
     pub gradient: [f64; 2],
+    /// Mean prediction for this pose from every visited pose's image (equal to `predicted`
+    /// under [`NgvsSelection::Own`]).
+    pub consensus: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct NgvsOutcome {
-    /// The final offset (the best predicted visit) and its prediction.
+    /// The final offset (the best visit by `selection`) and its score.
     pub offset: [f64; 2],
     pub predicted: f64,
+    /// The visit the thesis's rule (own prediction) would have ended at.
+    pub own_best: [f64; 2],
     pub stop: NgvsStop,
     /// Every pose in visiting order (the first is the PBVS pose).
     pub visits: Vec<NgvsVisit>,
@@ -106,6 +131,7 @@ pub fn ngvs(
     config.validate()?;
     let mut offset = [0.0, 0.0];
     let mut visits: Vec<NgvsVisit> = Vec::new();
+    let mut views: Vec<View> = Vec::new();
     let mut last_step: Option<[f64; 2]> = None;
     let mut reversed = 0;
     let stop = loop {
@@ -123,7 +149,11 @@ pub fn ngvs(
             offset,
             predicted: p.accuracy,
             gradient: p.gradient,
+            consensus: p.accuracy,
         });
+        if config.selection == NgvsSelection::Consensus {
+            views.push(view);
+        }
         report(
             on_step,
             Step::Ngvs {
@@ -173,16 +203,49 @@ pub fn ngvs(
         offset = next;
         last_step = Some(step);
     };
-    let best = *visits
+    let own_best = visits
         .iter()
         .max_by(|a, b| a.predicted.total_cmp(&b.predicted))
+        .expect("at least one visit")
+        .offset;
+    if config.selection == NgvsSelection::Consensus && visits.len() > 1 {
+        let targets: Vec<[f64; 2]> = visits.iter().map(|v| v.offset).collect();
+        let mut sums = vec![0.0; targets.len()];
+        for (view, from) in views.iter().zip(&targets) {
+            let displacements: Vec<[f64; 2]> = targets
+                .iter()
+                .map(|t| [t[0] - from[0], t[1] - from[1]])
+                .collect();
+            let predictions = model.predict(view, &displacements)?;
+            if predictions.len() != displacements.len() {
+                return Err(ServoError::Model(format!(
+                    "{} predictions for {} displacements",
+                    predictions.len(),
+                    displacements.len()
+                )));
+            }
+            for (sum, p) in sums.iter_mut().zip(&predictions) {
+                if !p.accuracy.is_finite() {
+                    return Err(ServoError::Model(format!("non-finite prediction {p:?}")));
+                }
+                *sum += p.accuracy;
+            }
+        }
+        for (visit, sum) in visits.iter_mut().zip(sums) {
+            visit.consensus = sum / views.len() as f64;
+        }
+    }
+    let best = *visits
+        .iter()
+        .max_by(|a, b| a.consensus.total_cmp(&b.consensus))
         .expect("at least one visit");
     if best.offset != offset {
         robot.offset(best.offset)?;
     }
     Ok(NgvsOutcome {
         offset: best.offset,
-        predicted: best.predicted,
+        predicted: best.consensus,
+        own_best,
         stop,
         visits,
     })
@@ -231,10 +294,12 @@ mod tests {
             clip: 1.5,
             threshold: 1e-6,
             max_radius: 0.05,
+            selection: NgvsSelection::Own,
             ..Default::default()
         };
         let out = ngvs(&mut robot, &mut model, &config, &mut |_| go_on()).unwrap();
         assert_eq!(out.stop, NgvsStop::Oscillation, "{out:?}");
+        assert_eq!(out.own_best, out.offset);
         let best = out
             .visits
             .iter()
@@ -285,5 +350,47 @@ mod tests {
             ngvs(&mut robot, &mut model, &bad, &mut |_| go_on()),
             Err(ServoError::Config(_))
         ));
+    }
+
+    /// Every prediction made from the first (PBVS) pose's image reads `bias` too high, as a
+    /// model does on an image it overrates.
+    struct Overrated {
+        inner: FieldModel,
+        bias: f64,
+        calls_from_origin: usize,
+    }
+
+    impl AccuracyModel for Overrated {
+        fn predict(&mut self, view: &View, d: &[[f64; 2]]) -> Result<Vec<crate::Prediction>> {
+            let origin = view.rgb[..8].iter().all(|&b| b == 0);
+            let mut p = self.inner.predict(view, d)?;
+            if origin {
+                self.calls_from_origin += 1;
+                p.iter_mut().for_each(|p| p.accuracy += self.bias);
+            }
+            Ok(p)
+        }
+    }
+
+    #[test]
+    fn consensus_outvotes_an_overrated_image() {
+        let (mut robot, inner) = setup([0.008, -0.012]);
+        let mut model = Overrated {
+            inner,
+            bias: 0.9,
+            calls_from_origin: 0,
+        };
+        let out = ngvs(&mut robot, &mut model, &NgvsConfig::default(), &mut |_| {
+            go_on()
+        })
+        .unwrap();
+        // The thesis's rule believes the overrated image and would stay at the PBVS pose ...
+        assert_eq!(out.own_best, [0.0, 0.0], "{out:?}");
+        // ... the other images outvote it: the end pose is near the true optimum.
+        let err = (out.offset[0] - 0.008).hypot(out.offset[1] + 0.012);
+        assert!(err < 0.003, "{err} {out:?}");
+        assert_eq!(robot.current(), out.offset);
+        // The origin image was asked once on the way and once for the consensus.
+        assert_eq!(model.calls_from_origin, 2);
     }
 }

@@ -110,15 +110,28 @@ impl Robot for PlaneRobot {
         berries.extend(self.others.iter().copied());
         Ok(Observation {
             berries,
-            view: self
-                .has_view
-                .then(|| View::new(2, vec![0; 12]).expect("view")),
+            view: self.has_view.then(|| offset_view(self.offset.get())),
         })
     }
 }
 
-/// accuracy = exp(-|offset + d - optimum|² / (2 σ²)) with σ = 1 cm, read from the shared
-/// robot offset (the "image").
+/// The "image" a [`PlaneRobot`] sees: its offset, as two f32 in the first 8 bytes.
+fn offset_view(offset: [f64; 2]) -> View {
+    let mut rgb = vec![0u8; 12];
+    rgb[..4].copy_from_slice(&(offset[0] as f32).to_le_bytes());
+    rgb[4..8].copy_from_slice(&(offset[1] as f32).to_le_bytes());
+    View::new(2, rgb).expect("view")
+}
+
+fn view_offset(view: &View) -> Option<[f64; 2]> {
+    let f = |i: usize| -> Option<f64> {
+        Some(f32::from_le_bytes(view.rgb.get(i..i + 4)?.try_into().ok()?) as f64)
+    };
+    Some([f(0)?, f(4)?])
+}
+
+/// accuracy = exp(-|offset + d - optimum|² / (2 σ²)) with σ = 1 cm, the offset read from the
+/// view (where the robot was when it took it), else from the shared robot offset.
 pub struct FieldModel {
     optimum: [f64; 2],
     offset: Rc<Cell<[f64; 2]>>,
@@ -146,12 +159,12 @@ impl FieldModel {
 }
 
 impl AccuracyModel for FieldModel {
-    fn predict(&mut self, _view: &View, displacements: &[[f64; 2]]) -> Result<Vec<Prediction>> {
+    fn predict(&mut self, view: &View, displacements: &[[f64; 2]]) -> Result<Vec<Prediction>> {
         if self.fail {
             return Err(ServoError::Model("session lost".into()));
         }
         let s2 = 0.01f64.powi(2);
-        let o = self.offset.get();
+        let o = view_offset(view).unwrap_or_else(|| self.offset.get());
         Ok(displacements
             .iter()
             .map(|d| {

@@ -85,6 +85,10 @@ struct Sample {
     baseline: f64,
     gbs: f64,
     ngvs: f64,
+    /// The thesis's rules: GBS always moves to its best grid point; NGVS ends at the visit
+    /// whose own image predicts the most.
+    gbs_thesis: f64,
+    ngvs_thesis: f64,
     gt: f64,
     offset_cm: f64,
     truth_offset_cm: f64,
@@ -199,16 +203,40 @@ fn run_world(
         let (q0, c0) = (robot.joints(), robot.camera0());
         let frame0 = robot.last_frame.clone();
 
-        let (gbs_acc, gbs_offset, gbs_error) = match gbs(&mut robot, model, &gbs_config, &mut go_on)
-        {
-            Ok(o) => (robot.accuracy()?, o.offset, None),
-            Err(e) => (robot.accuracy()?, [0.0, 0.0], Some(e.to_string())),
-        };
+        let (gbs_acc, gbs_offset, gbs_error, gbs_thesis) =
+            match gbs(&mut robot, model, &gbs_config, &mut go_on) {
+                Ok(o) => {
+                    let acc = robot.accuracy()?;
+                    // Where the thesis's GBS (no margin) goes: its best reachable grid point.
+                    let mut ranked = o.grid.clone();
+                    ranked.sort_by(|a, b| b.1.total_cmp(&a.1));
+                    let thesis = match ranked.iter().take(10).find(|g| robot.try_offset(g.0)) {
+                        Some(_) => robot.accuracy()?,
+                        None => acc,
+                    };
+                    (acc, o.offset, None, thesis)
+                }
+                Err(e) => {
+                    let acc = robot.accuracy()?;
+                    (acc, [0.0, 0.0], Some(e.to_string()), acc)
+                }
+            };
         robot.restore(q0, c0);
-        let (ngvs_acc, ngvs_out, ngvs_error) =
+        let (ngvs_acc, ngvs_out, ngvs_error, ngvs_thesis) =
             match ngvs(&mut robot, model, &ngvs_config, &mut go_on) {
-                Ok(o) => (robot.accuracy()?, Some(o), None),
-                Err(e) => (robot.accuracy()?, None, Some(e.to_string())),
+                Ok(o) => {
+                    let acc = robot.accuracy()?;
+                    let thesis = if o.own_best != o.offset && robot.try_offset(o.own_best) {
+                        robot.accuracy()?
+                    } else {
+                        acc
+                    };
+                    (acc, Some(o), None, thesis)
+                }
+                Err(e) => {
+                    let acc = robot.accuracy()?;
+                    (acc, None, Some(e.to_string()), acc)
+                }
             };
         robot.restore(q0, c0);
         let gt_grid = gt_scan(&mut robot, cli.gt_step)?;
@@ -239,6 +267,8 @@ fn run_world(
             baseline,
             gbs: gbs_acc,
             ngvs: ngvs_acc,
+            gbs_thesis,
+            ngvs_thesis,
             gt,
             offset_cm,
             truth_offset_cm,
@@ -261,6 +291,10 @@ fn run_world(
         });
     }
     Ok(out)
+}
+
+fn gbs_config_min_gain() -> f64 {
+    GbsConfig::default().min_gain
 }
 
 /// Dense grid scan of the true accuracy around the PBVS pose over the GBS range: a coarse
@@ -463,6 +497,16 @@ fn main() -> anyhow::Result<()> {
         o.std, "0.000", "0.479"
     );
     println!("  within ±1 cm: {within}/{n}");
+    let thesis_rules: [(&str, Vec<f64>); 2] = [
+        (
+            "GBS, always move",
+            samples.iter().map(|s| s.gbs_thesis).collect(),
+        ),
+        (
+            "NGVS, own-image pick",
+            samples.iter().map(|s| s.ngvs_thesis).collect(),
+        ),
+    ];
     let cols: [(&str, Vec<f64>, [f64; 3]); 4] = [
         (
             "Baseline",
@@ -528,6 +572,20 @@ fn main() -> anyhow::Result<()> {
     println!(
         "  NGVS: {mean_iter:.1} poses per berry on average, stops {stops:?}; GBS errors {gbs_fail}, NGVS errors {ngvs_fail}"
     );
+    println!(
+        "  GBS above moves only for a predicted gain >= {:.2}; NGVS above ends at the consensus pick. The thesis's rules on the same runs:",
+        gbs_config_min_gain()
+    );
+    let rule_stats: Vec<(String, Stats)> = thesis_rules
+        .iter()
+        .map(|(name, v)| (name.to_string(), stats(v)))
+        .collect();
+    for (name, s) in &rule_stats {
+        println!(
+            "    {name:<22} mean {:.3}  std {:.3}  margin {:.3}",
+            s.mean, s.std, s.margin
+        );
+    }
 
     plots::all(&cli.out, &samples).context("drawing the figures")?;
     let json = serde_json::json!({
@@ -536,6 +594,7 @@ fn main() -> anyhow::Result<()> {
         "world": {"plants_per_row": cli.plants_per_row, "occlusion": cli.occlusion, "light": cli.light},
         "ngvs": {"gain": cli.ngvs_gain, "clip": cli.ngvs_clip, "threshold": cli.ngvs_threshold, "max_radius": cli.ngvs_max_radius, "max_iterations": cli.ngvs_max_iterations},
         "table_6_5_rmse": table65.map(|t| t.0),
+        "thesis_rules": rule_stats.iter().map(|(name, s)| (name.clone(), serde_json::json!({"mean": s.mean, "std": s.std, "margin95": s.margin}))).collect::<serde_json::Map<_, _>>(),
         "table_6_6_cm": {"min": o.min, "max": o.max, "mean": o.mean, "std": o.std, "within_1cm": within},
         "table_6_7": cols.iter().zip(&st).map(|(c, s)| (c.0.to_string(), serde_json::json!({"mean": s.mean, "std": s.std, "margin95": s.margin}))).collect::<serde_json::Map<_, _>>(),
         "skips": skips,
