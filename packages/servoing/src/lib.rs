@@ -34,12 +34,14 @@ mod gbs;
 mod model;
 mod ngvs;
 mod pbvs;
+mod tracking;
 mod view;
 
 pub use gbs::{GbsConfig, GbsOutcome, gbs};
 pub use model::{AccuracyModel, DISPLACEMENT_UNIT_M, OnnxAccuracyModel, Prediction};
 pub use ngvs::{NgvsConfig, NgvsOutcome, NgvsSelection, NgvsStop, NgvsVisit, ngvs};
 pub use pbvs::{PbvsConfig, PbvsOutcome, pbvs, track};
+pub use tracking::{Track, Tracker, TrackerConfig};
 pub use view::{VIEW_SIDE, View, view_centre};
 
 use std::ops::ControlFlow;

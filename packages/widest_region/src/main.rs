@@ -18,6 +18,7 @@ use interfaces::tf2_msgs::msg::TFMessage;
 use interfaces::visualization_msgs::msg::{Marker, MarkerArray};
 use node_runtime::{Node, NodeParams, QosClass};
 use serde::{Deserialize, Serialize};
+use servoing::{Tracker, TrackerConfig};
 use transforms::TfBuffer;
 use widest_region::{Method, Regressor, lift, widest_pixels};
 
@@ -37,6 +38,10 @@ struct Params {
     /// Largest stamp difference between detections and the images they came from.
     sync_tolerance_ms: f64,
     publish_markers: bool,
+    /// Track ids in `target_frame` (which must not move with the camera): largest jump of a
+    /// berry between sightings (m) and how long an unseen track lives (s).
+    track_gate: f64,
+    track_timeout: f64,
 }
 
 impl Default for Params {
@@ -51,6 +56,8 @@ impl Default for Params {
             camera_info_topic: "/camera/camera/color/camera_info".into(),
             sync_tolerance_ms: 5.0,
             publish_markers: true,
+            track_gate: TrackerConfig::default().gate,
+            track_timeout: TrackerConfig::default().timeout,
         }
     }
 }
@@ -61,6 +68,9 @@ impl NodeParams for Params {
         if self.sync_tolerance_ms < 0.0 {
             return Err("sync_tolerance_ms must be >= 0".into());
         }
+        self.tracker_config()
+            .validate()
+            .map_err(|e| e.to_string())?;
         Ok(())
     }
     fn descriptions() -> &'static [(&'static str, &'static str)] {
@@ -87,6 +97,34 @@ impl NodeParams for Params {
             "depth_topic",
             "camera_info_topic",
         ]
+    }
+}
+
+impl Params {
+    fn tracker_config(&self) -> TrackerConfig {
+        TrackerConfig {
+            gate: self.track_gate,
+            timeout: self.track_timeout,
+        }
+    }
+}
+
+/// Track ids for the valid regions (their `point_base`), -1 for the rest.
+fn assign_tracks(tracker: &mut Tracker, msg: &mut WidestRegionArray) {
+    let positions: Vec<Option<[f64; 3]>> = msg
+        .regions
+        .iter()
+        .map(|r| {
+            r.valid.then_some([
+                r.point_base.point.x,
+                r.point_base.point.y,
+                r.point_base.point.z,
+            ])
+        })
+        .collect();
+    let t = stamp_ns(&msg.header) as f64 * 1e-9;
+    for (r, id) in msg.regions.iter_mut().zip(tracker.update(t, &positions)) {
+        r.track_id = id;
     }
 }
 
@@ -146,6 +184,8 @@ fn main() -> anyhow::Result<()> {
     };
     let mut intrinsics: Option<Intrinsics> = None;
     let mut tf = TfBuffer::new(10.0, 0.2);
+    let mut tracker_config = params.tracker_config();
+    let mut tracker = Tracker::new(tracker_config.clone()).context("tracker parameters")?;
     let mut last_report = Instant::now();
     let (mut published, mut skipped) = (0u64, 0u64);
     while node.ok() {
@@ -210,7 +250,7 @@ fn main() -> anyhow::Result<()> {
             } else {
                 Method::ContourMax
             };
-            let msg = regions(
+            let mut msg = regions(
                 &detections,
                 effective,
                 regressor.as_mut(),
@@ -220,6 +260,12 @@ fn main() -> anyhow::Result<()> {
                 &tf,
                 &params.target_frame,
             );
+            let wanted = params.tracker_config();
+            if tracker_config != wanted {
+                tracker_config = wanted;
+                tracker = Tracker::new(tracker_config.clone()).expect("validated parameters");
+            }
+            assign_tracks(&mut tracker, &mut msg);
             if params.publish_markers {
                 let _ = markers_pub.publish(markers(&msg));
             }
@@ -422,4 +468,50 @@ fn markers(msg: &WidestRegionArray) -> MarkerArray {
         });
     }
     MarkerArray { markers }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn set(sec: i32, points: &[Option<[f64; 3]>]) -> WidestRegionArray {
+        WidestRegionArray {
+            header: Header {
+                stamp: interfaces::builtin_interfaces::msg::Time { sec, nanosec: 0 },
+                frame_id: "camera_color_optical_frame".into(),
+            },
+            regions: points
+                .iter()
+                .map(|p| {
+                    let mut r = WidestRegion {
+                        track_id: -1,
+                        ..Default::default()
+                    };
+                    if let Some(p) = p {
+                        r.valid = true;
+                        r.point_base.point = Point {
+                            x: p[0],
+                            y: p[1],
+                            z: p[2],
+                        };
+                    }
+                    r
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn valid_regions_keep_their_track_ids_across_sets() {
+        let mut tracker = Tracker::new(TrackerConfig::default()).unwrap();
+        let mut first = set(1, &[Some([0.6, 0.0, 0.9]), Some([0.6, 0.05, 0.9]), None]);
+        assign_tracks(&mut tracker, &mut first);
+        let ids: Vec<i32> = first.regions.iter().map(|r| r.track_id).collect();
+        assert_eq!(ids, vec![0, 1, -1]);
+        // The camera moved: the berries come in another order, a few mm from before.
+        let mut second = set(2, &[Some([0.605, 0.05, 0.9]), Some([0.6, 0.002, 0.9])]);
+        assign_tracks(&mut tracker, &mut second);
+        let ids: Vec<i32> = second.regions.iter().map(|r| r.track_id).collect();
+        assert_eq!(ids, vec![1, 0]);
+    }
 }
