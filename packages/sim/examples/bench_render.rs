@@ -1,9 +1,10 @@
-//! Rendering speed: RGB + depth + segmentation at 640x480 of the default world, frames/s.
+//! Rendering speed: RGB + depth + segmentation at 640x480 of the default world, frames/s, with
+//! where each frame's time goes, and physics speed.
 //! `cargo run --release -p sim --example bench_render -- [FRAMES]`
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use mujoco_rs::prelude::*;
-use sim::render::Renderer;
+use sim::render::{RenderTimes, Renderer};
 use sim::world::{ModelExtras, World, WorldParams};
 
 fn main() {
@@ -19,9 +20,17 @@ fn main() {
     data.forward();
     let mut renderer = Renderer::new(&model, 640, 480).expect("renderer");
     renderer.render(&mut data, 0).expect("warm-up");
+    let mut parts = RenderTimes::default();
     let start = Instant::now();
     for _ in 0..frames {
         std::hint::black_box(renderer.render(&mut data, 0).expect("render"));
+        let t = renderer.times();
+        parts.update += t.update;
+        parts.lookup += t.lookup;
+        parts.render += t.render;
+        parts.render_segment += t.render_segment;
+        parts.read += t.read;
+        parts.convert += t.convert;
     }
     let secs = start.elapsed().as_secs_f64();
     println!(
@@ -29,6 +38,17 @@ fn main() {
         frames as f64 / secs,
         secs * 1e3 / frames as f64,
         model.ffi().ngeom
+    );
+    let ms = |d: Duration| d.as_secs_f64() * 1e3 / frames as f64;
+    println!(
+        "  per frame: update scene {:.2} ms, lookup table {:.3} ms, render {:.2} ms (plain {:.2} + segmentation {:.2}), read pixels {:.2} ms, convert {:.2} ms",
+        ms(parts.update),
+        ms(parts.lookup),
+        ms(parts.render + parts.render_segment),
+        ms(parts.render),
+        ms(parts.render_segment),
+        ms(parts.read),
+        ms(parts.convert)
     );
     let steps = 5000;
     let start = Instant::now();
@@ -40,5 +60,16 @@ fn main() {
         "physics: {steps} steps of {} s in {secs:.3} s = {:.0}x real time",
         model.opt().timestep,
         steps as f64 * model.opt().timestep / secs
+    );
+    // The node's full scene: world plus robot, through Sim (10 ms control ticks).
+    let mut sim = sim::Sim::new(1, &WorldParams::default()).expect("sim");
+    let start = Instant::now();
+    for _ in 0..1000 {
+        sim.step(0.01);
+    }
+    let secs = start.elapsed().as_secs_f64();
+    println!(
+        "physics, full scene (robot included): 10 s in {secs:.3} s = {:.0}x real time",
+        10.0 / secs
     );
 }

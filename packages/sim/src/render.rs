@@ -1,11 +1,13 @@
 //! Headless RGB, metric depth and instance segmentation from one MuJoCo camera.
 //!
 //! mujoco-rs's `MjRenderer` owns the EGL context (Mesa llvmpipe here) but gives no
-//! segmentation; this renderer keeps it only for the context and draws its own scenes:
-//! one plain, one with `mjRND_SEGMENT | mjRND_IDCOLOR`, whose pixel colour is the scene geom
+//! segmentation; this renderer keeps it only for the context and draws its own scene twice:
+//! plain, then with `mjRND_SEGMENT | mjRND_IDCOLOR`, whose pixel colour is the scene geom
 //! index + 1.
 
-use mujoco_rs::mujoco_c::mjtRndFlag;
+use std::time::{Duration, Instant};
+
+use mujoco_rs::mujoco_c::{mjr_finish, mjtObj, mjtRndFlag};
 use mujoco_rs::prelude::*;
 use mujoco_rs::renderer::MjRenderer;
 use mujoco_rs::wrappers::mj_model::traits::ModelType;
@@ -25,6 +27,23 @@ pub struct Frame {
     pub geom: Vec<i32>,
 }
 
+/// Where the last frame's time went.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RenderTimes {
+    /// `mjv_updateScene`.
+    pub update: Duration,
+    /// The segment-to-geom lookup table.
+    pub lookup: Duration,
+    /// The plain `mjr_render` pass, until its GL work is finished.
+    pub render: Duration,
+    /// The segmentation pass, likewise.
+    pub render_segment: Duration,
+    /// Both `mjr_readPixels`.
+    pub read: Duration,
+    /// Flip, depth linearisation and segment-to-geom lookup.
+    pub convert: Duration,
+}
+
 pub struct Renderer {
     // Field order is drop order: MuJoCo's GL objects go before the context that owns them.
     scene: MjvScene,
@@ -37,6 +56,13 @@ pub struct Renderer {
     height: usize,
     near: f32,
     far: f32,
+    // GL read-back buffers (bottom-up), kept between frames.
+    raw_rgb: Vec<u8>,
+    raw_depth: Vec<f32>,
+    raw_ids: Vec<u8>,
+    /// Colour id (scene geom index + 1) to model geom id, -1 for none; rebuilt each frame.
+    geom_of_id: Vec<i32>,
+    times: RenderTimes,
 }
 
 impl Renderer {
@@ -75,7 +101,17 @@ impl Renderer {
             height,
             near: vis.map.znear * extent,
             far: vis.map.zfar * extent,
+            raw_rgb: vec![0; width * height * 3],
+            raw_depth: vec![0.0; width * height],
+            raw_ids: vec![0; width * height * 3],
+            geom_of_id: Vec::new(),
+            times: RenderTimes::default(),
         })
+    }
+
+    /// Where the last [`Renderer::render`] spent its time.
+    pub fn times(&self) -> RenderTimes {
+        self.times
     }
 
     /// Render the model's camera `camera_id` in the state of `data`.
@@ -87,24 +123,61 @@ impl Renderer {
         let (w, h) = (self.width, self.height);
         let viewport = MjrRectangle::new(0, 0, w as i32, h as i32);
         let mut camera = MjvCamera::new_fixed(camera_id);
-        let mut rgb = vec![0u8; w * h * 3];
-        let mut raw_depth = vec![0f32; w * h];
+        let mut times = RenderTimes::default();
+
+        let t = Instant::now();
         self.scene
             .update(data, &self.option, &self.perturb, &mut camera);
+        times.update += t.elapsed();
+        // Colour id (scene index + 1) to model geom id, once per frame instead of per pixel.
+        let t = Instant::now();
+        let scene = self.scene.ffi();
+        self.geom_of_id.clear();
+        self.geom_of_id.push(-1);
+        for i in 0..scene.ngeom.max(0) as usize {
+            // SAFETY: i < ngeom indexes the scene's geom buffer.
+            let g = unsafe { &*scene.geoms.add(i) };
+            self.geom_of_id
+                .push(if g.objtype == mjtObj::mjOBJ_GEOM as i32 {
+                    g.objid
+                } else {
+                    -1
+                });
+        }
+        times.lookup += t.elapsed();
+        let t = Instant::now();
         self.scene.render(&viewport, &self.context);
+        // SAFETY: plain glFinish on the current context.
+        unsafe { mjr_finish() };
+        times.render += t.elapsed();
+        let t = Instant::now();
         self.context
-            .read_pixels(Some(&mut rgb), Some(&mut raw_depth), &viewport)
+            .read_pixels(
+                Some(&mut self.raw_rgb),
+                Some(&mut self.raw_depth),
+                &viewport,
+            )
             .map_err(|e| SimError::Render(e.to_string()))?;
+        times.read += t.elapsed();
 
-        let mut ids = vec![0u8; w * h * 3];
-        self.segment_scene
-            .update(data, &self.option, &self.perturb, &mut camera);
+        let t = Instant::now();
+        if !copy_scene(&self.scene, &mut self.segment_scene) {
+            self.segment_scene
+                .update(data, &self.option, &self.perturb, &mut camera);
+        }
+        times.update += t.elapsed();
+        let t = Instant::now();
         self.segment_scene.render(&viewport, &self.context);
+        // SAFETY: as above.
+        unsafe { mjr_finish() };
+        times.render_segment += t.elapsed();
+        let t = Instant::now();
         self.context
-            .read_pixels(Some(&mut ids), None, &viewport)
+            .read_pixels(Some(&mut self.raw_ids), None, &viewport)
             .map_err(|e| SimError::Render(e.to_string()))?;
+        times.read += t.elapsed();
 
-        let scene_geoms = self.segment_scene.ffi();
+        let t = Instant::now();
         let mut frame = Frame {
             width: w,
             height: h,
@@ -112,26 +185,60 @@ impl Renderer {
             depth: vec![0.0; w * h],
             geom: vec![-1; w * h],
         };
-        // OpenGL reads bottom-up.
-        for row in 0..h {
+        let k = 1.0 - self.near / self.far;
+        let near = self.near;
+        let lut = &self.geom_of_id;
+        for (row, ((rgb, depth), geom)) in frame
+            .rgb
+            .chunks_exact_mut(w * 3)
+            .zip(frame.depth.chunks_exact_mut(w))
+            .zip(frame.geom.chunks_exact_mut(w))
+            .enumerate()
+        {
+            // OpenGL reads bottom-up.
             let src = (h - 1 - row) * w;
-            let dst = row * w;
-            frame.rgb[dst * 3..(dst + w) * 3].copy_from_slice(&rgb[src * 3..(src + w) * 3]);
-            for col in 0..w {
-                let z = raw_depth[src + col];
-                // Window depth to metric z-depth (linearised as MjRenderer does).
-                frame.depth[dst + col] = self.near / (1.0 - z * (1.0 - self.near / self.far));
-                let p = (src + col) * 3;
-                let segid = ids[p] as i32 + ids[p + 1] as i32 * 256 + ids[p + 2] as i32 * 65536 - 1;
-                if segid >= 0 && segid < scene_geoms.ngeom {
-                    // SAFETY: segid < ngeom indexes the scene's geom buffer.
-                    let geom = unsafe { &*scene_geoms.geoms.add(segid as usize) };
-                    if geom.objtype == mujoco_rs::mujoco_c::mjtObj::mjOBJ_GEOM as i32 {
-                        frame.geom[dst + col] = geom.objid;
-                    }
-                }
+            rgb.copy_from_slice(&self.raw_rgb[src * 3..(src + w) * 3]);
+            // Window depth to metric z-depth (linearised as MjRenderer does; same operations,
+            // so the same bits).
+            for (d, z) in depth.iter_mut().zip(&self.raw_depth[src..src + w]) {
+                *d = near / (1.0 - z * k);
+            }
+            for (g, id) in geom
+                .iter_mut()
+                .zip(self.raw_ids[src * 3..(src + w) * 3].chunks_exact(3))
+            {
+                let id = id[0] as usize | (id[1] as usize) << 8 | (id[2] as usize) << 16;
+                *g = lut.get(id).copied().unwrap_or(-1);
             }
         }
+        times.convert = t.elapsed();
+        self.times = times;
         Ok(frame)
     }
+}
+
+/// The segmentation pass draws the same geoms as the plain one: copy them instead of a second
+/// `mjv_updateScene`. False (nothing copied) where the scene has skins or flexes, whose
+/// vertex buffers this does not copy.
+fn copy_scene(from: &MjvScene, to: &mut MjvScene) -> bool {
+    let f = from.ffi();
+    // SAFETY: both scenes were made for the same model with the same maxgeom; the geoms and
+    // the plain fields that mjr_render reads besides are copied.
+    unsafe {
+        let t = to.ffi_mut();
+        if t.maxgeom < f.ngeom || f.nskin != 0 || f.nflex != 0 {
+            return false;
+        }
+        std::ptr::copy_nonoverlapping(f.geoms, t.geoms, f.ngeom as usize);
+        t.ngeom = f.ngeom;
+        t.nlight = f.nlight;
+        t.lights = f.lights.clone();
+        t.camera = f.camera.clone();
+        t.enabletransform = f.enabletransform;
+        t.translate = f.translate;
+        t.rotate = f.rotate;
+        t.scale = f.scale;
+        t.stereo = f.stereo;
+    }
+    true
 }
