@@ -9,6 +9,7 @@
 
 mod messages;
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
@@ -184,6 +185,48 @@ impl Schedule {
     }
 }
 
+/// Where the loop's wall time goes, logged (debug) every 10 s of wall time: a node slower than
+/// its `rate_factor` shows here first.
+struct Load {
+    since: Instant,
+    sim_since: f64,
+    physics: Duration,
+    render: Duration,
+    camera: Duration,
+    frames: u32,
+}
+
+impl Load {
+    fn new(sim_time: f64) -> Load {
+        Load {
+            since: Instant::now(),
+            sim_since: sim_time,
+            physics: Duration::ZERO,
+            render: Duration::ZERO,
+            camera: Duration::ZERO,
+            frames: 0,
+        }
+    }
+
+    fn report(&mut self, sim_time: f64) {
+        let wall = self.since.elapsed();
+        if wall < Duration::from_secs(10) {
+            return;
+        }
+        let ms = |d: Duration| d.as_secs_f64() * 1e3 / self.frames.max(1) as f64;
+        tracing::debug!(
+            "{:.2}x real time over {:.1} s: {} frames; per frame physics {:.1} ms, render {:.1} ms, ground truth, noise, hand-off {:.1} ms",
+            (sim_time - self.sim_since) / wall.as_secs_f64(),
+            wall.as_secs_f64(),
+            self.frames,
+            ms(self.physics),
+            ms(self.render),
+            ms(self.camera)
+        );
+        *self = Load::new(sim_time);
+    }
+}
+
 /// Control tick: trajectory setpoints update and `/clock` advance at this period.
 const TICK: f64 = 0.01;
 
@@ -259,7 +302,7 @@ fn main() -> anyhow::Result<()> {
     );
 
     let camera = "/camera/camera";
-    let p = Publishers {
+    let p = Arc::new(Publishers {
         color: node.publisher(&format!("{camera}/color/image_raw"), QosClass::SensorData)?,
         color_info: node.publisher(&format!("{camera}/color/camera_info"), QosClass::Reliable)?,
         color_compressed: node.publisher(
@@ -287,6 +330,19 @@ fn main() -> anyhow::Result<()> {
         lrf_a: node.publisher("/spectrometer/lrf_a", QosClass::SensorData)?,
         lrf_b: node.publisher("/spectrometer/lrf_b", QosClass::SensorData)?,
         ground_truth: node.publisher("/sim/ground_truth", QosClass::Reliable)?,
+    });
+    // One frame queued while one is encoded: every frame is published, in order, and the loop
+    // waits only when encoding falls two frames behind.
+    let (camera_jobs, jobs) = std::sync::mpsc::sync_channel::<messages::CameraJob>(1);
+    let image_thread = {
+        let p = Arc::clone(&p);
+        std::thread::Builder::new()
+            .name("images".into())
+            .spawn(move || {
+                for job in jobs {
+                    messages::images(&p, job);
+                }
+            })?
     };
     let mut regenerate = node.service::<RegenerateWorld>("/sim/regenerate_world")?;
     let mut reset = node.service::<ResetSim>("/sim/reset")?;
@@ -318,6 +374,7 @@ fn main() -> anyhow::Result<()> {
 
     let mut schedule = Schedule::start(sim.time());
     let mut params_version = node.params().version();
+    let mut load = Load::new(sim.time());
     while node.ok() {
         let now = sim.time();
         let stamp = messages::stamp(now);
@@ -404,7 +461,9 @@ fn main() -> anyhow::Result<()> {
         let mut target = [0.0; 5];
         target.copy_from_slice(&setpoint.positions[..5]);
         sim.set_arm_targets(&target);
+        let t = Instant::now();
         sim.step(TICK);
+        load.physics += t.elapsed();
         let now = sim.time();
         let stamp = messages::stamp(now);
         if let Err(e) = follow.update(now, &sim.arm_positions(), &sim.arm_velocities()) {
@@ -442,18 +501,29 @@ fn main() -> anyhow::Result<()> {
         }
         if now >= schedule.next_camera {
             schedule.next_camera = now + 1.0 / params.camera_rate_hz;
-            match sim.render() {
-                Ok(frame) => messages::publish_camera(
-                    &p,
-                    &sim,
-                    frame,
-                    &stamp,
-                    &intrinsics,
-                    &params,
-                    &mut rng,
-                ),
+            let t = Instant::now();
+            let frame = sim.render();
+            load.render += t.elapsed();
+            let t = Instant::now();
+            match frame {
+                Ok(frame) => {
+                    let job = messages::publish_camera(
+                        &p,
+                        &sim,
+                        frame,
+                        &stamp,
+                        &intrinsics,
+                        &params,
+                        &mut rng,
+                    );
+                    if camera_jobs.send(job).is_err() {
+                        tracing::error!("the image thread has stopped");
+                    }
+                }
                 Err(e) => tracing::error!("render: {e}"),
             }
+            load.camera += t.elapsed();
+            load.frames += 1;
         }
 
         // Parameters may change at run time (rate_factor, noise, tolerances).
@@ -472,6 +542,7 @@ fn main() -> anyhow::Result<()> {
             }
             params = latest;
         }
+        load.report(sim.time());
         if params.rate_factor > 0.0 {
             let due = schedule.wall_start
                 + Duration::from_secs_f64((sim.time() - schedule.sim_start) / params.rate_factor);
@@ -480,6 +551,10 @@ fn main() -> anyhow::Result<()> {
                 std::thread::sleep(wait);
             }
         }
+    }
+    drop(camera_jobs);
+    if image_thread.join().is_err() {
+        tracing::error!("the image thread panicked");
     }
     tracing::info!("shutting down");
     Ok(())

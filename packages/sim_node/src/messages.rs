@@ -214,6 +214,19 @@ pub fn spectrometer(
     (msg, scan, range)
 }
 
+/// The colour and depth images of one frame, for the image thread.
+pub struct CameraJob {
+    header: Header,
+    width: u32,
+    height: u32,
+    rgb: Vec<u8>,
+    depth: Vec<f32>,
+    /// JPEG quality when the compressed topics are published.
+    compressed: Option<u8>,
+}
+
+/// Ground truth, noise and camera_info here (the sim and the noise generator are this
+/// thread's); the images for `images` to build, encode and publish.
 pub fn publish_camera(
     p: &Publishers,
     sim: &Sim,
@@ -222,9 +235,8 @@ pub fn publish_camera(
     intrinsics: &camera::Intrinsics,
     params: &Params,
     rng: &mut StdRng,
-) {
+) -> CameraJob {
     let h = header(stamp, COLOR_FRAME);
-    let (w, hgt) = (frame.width as u32, frame.height as u32);
     publish(
         &p.ground_truth,
         ground_truth(sim, &frame, &h, intrinsics),
@@ -243,16 +255,39 @@ pub fn publish_camera(
     let info = intrinsics.camera_info(h.clone());
     publish(&p.color_info, info.clone(), "color camera_info");
     publish(&p.depth_info, info, "depth camera_info");
-    let color = match camera::rgb8_image(h.clone(), w, hgt, std::mem::take(&mut frame.rgb)) {
+    CameraJob {
+        header: h,
+        width: frame.width as u32,
+        height: frame.height as u32,
+        rgb: frame.rgb,
+        depth: frame.depth,
+        compressed: params
+            .publish_compressed
+            .then_some(params.jpeg_quality as u8),
+    }
+}
+
+/// Image messages, JPEG and PNG: the costly part of a frame, on its own thread so that
+/// physics and the next render go on meanwhile.
+pub fn images(p: &Publishers, job: CameraJob) {
+    let CameraJob {
+        header: h,
+        width: w,
+        height: hgt,
+        rgb,
+        depth,
+        compressed,
+    } = job;
+    let color = match camera::rgb8_image(h.clone(), w, hgt, rgb) {
         Ok(image) => image,
         Err(e) => return tracing::error!("colour image: {e}"),
     };
-    let depth = match camera::depth_16uc1_mm(h, w, hgt, &frame.depth, DEPTH_MIN_M, DEPTH_MAX_M) {
+    let depth = match camera::depth_16uc1_mm(h, w, hgt, &depth, DEPTH_MIN_M, DEPTH_MAX_M) {
         Ok(image) => image,
         Err(e) => return tracing::error!("depth image: {e}"),
     };
-    if params.publish_compressed {
-        match camera::compressed_jpeg(&color, params.jpeg_quality as u8) {
+    if let Some(quality) = compressed {
+        match camera::compressed_jpeg(&color, quality) {
             Ok(c) => publish(&p.color_compressed, c, "compressed colour"),
             Err(e) => tracing::warn!("JPEG: {e}"),
         }
