@@ -99,12 +99,18 @@ class Export(nn.Module):
         return self.net.forward_with_gradient(image, displacement)
 
 
-def load(data):
-    positions = [json.loads(l) for l in open(os.path.join(data, "positions.jsonl"))]
+def load(folders):
+    """Grid-scan folders of one or more exports (their worlds must differ), image paths joined."""
+    positions = []
+    for data in folders:
+        for line in open(os.path.join(data, "positions.jsonl")):
+            p = json.loads(line)
+            p["image"] = os.path.join(data, p["image"])
+            positions.append(p)
     t = time.time()
     images = np.zeros((len(positions), SIDE, SIDE, 3), np.uint8)
     for i, p in enumerate(positions):
-        images[i] = np.asarray(Image.open(os.path.join(data, p["image"])).convert("RGB"))
+        images[i] = np.asarray(Image.open(p["image"]).convert("RGB"))
     print(f"{len(positions)} positions, images loaded in {time.time() - t:.0f} s")
     berries = defaultdict(list)
     for i, p in enumerate(positions):
@@ -162,16 +168,17 @@ def rmse(net, pairs, images, xy, acc, rng):
     return math.sqrt(se / max(n, 1))
 
 
-def exporter_test_pairs(data, positions):
-    """The exporter's own Algorithm-2 test pairs (pairs_test.jsonl), as position indices."""
+def exporter_test_pairs(folders, positions):
+    """The exporters' own Algorithm-2 test pairs (pairs_test.jsonl), as position indices."""
     by_image = {p["image"]: i for i, p in enumerate(positions)}
     by_key = defaultdict(dict)
     for i, p in enumerate(positions):
         by_key[(p["world_seed"], p["berry"])][(round(p["dx"] * 1e6), round(p["dy"] * 1e6))] = i
     out = []
-    for line in open(os.path.join(data, "pairs_test.jsonl")):
+    lines = [(data, line) for data in folders for line in open(os.path.join(data, "pairs_test.jsonl"))]
+    for data, line in lines:
         q = json.loads(line)
-        i = by_image[q["image1"]]
+        i = by_image[os.path.join(data, q["image1"])]
         p = positions[i]
         target = (round((p["dx"] + q["dx"]) * 1e6), round((p["dy"] + q["dy"]) * 1e6))
         cand = by_key[(q["world_seed"], q["berry"])]
@@ -183,7 +190,7 @@ def exporter_test_pairs(data, positions):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", required=True, help="the grid-scan folder (positions.jsonl, images/)")
+    ap.add_argument("--data", required=True, nargs="+", help="grid-scan folders (positions.jsonl, images/)")
     ap.add_argument("--out", required=True)
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--epochs", type=int, default=10)

@@ -44,8 +44,8 @@ pub struct Params {
     /// NGVS: gradient threshold and iterations.
     gradient_threshold: f64,
     max_iterations: i64,
-    /// NGVS end pose: "consensus" (mean prediction of every image on the way) or "own" (the
-    /// thesis's rule: each pose's own prediction).
+    /// NGVS end pose: "own" (the thesis's rule: each pose's own prediction) or "consensus"
+    /// (mean prediction of every image on the way).
     ngvs_selection: String,
     /// GBS moves only when its best displacement beats staying by this predicted margin
     /// (-1: always move, as the thesis).
@@ -72,7 +72,7 @@ impl Default for Params {
             track_gate: p.gate,
             gradient_threshold: n.threshold,
             max_iterations: n.max_iterations as i64,
-            ngvs_selection: "consensus".into(),
+            ngvs_selection: "own".into(),
             gbs_min_gain: GbsConfig::default().min_gain,
             settle_time: 0.3,
             observe_timeout: 3.0,
@@ -241,7 +241,7 @@ fn inspect_berry(
                 max_iterations: params.max_iterations as usize,
                 threshold: params.gradient_threshold,
                 // Checked by validate() on load and on every set.
-                selection: params.selection().unwrap_or(NgvsSelection::Consensus),
+                selection: params.selection().unwrap_or(NgvsSelection::Own),
                 ..NgvsConfig::default()
             };
             if goal.max_iterations > 0 {

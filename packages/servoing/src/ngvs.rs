@@ -10,7 +10,9 @@
 //! most (the winner's curse): with the model's ~0.1 RMSE it often leaves a good PBVS pose for a
 //! worse one. [`NgvsSelection::Consensus`] scores every visited pose by the mean prediction of
 //! all the images taken on the way (image i predicts pose j at displacement p_j - p_i), which
-//! averages that noise out; [`NgvsSelection::Own`] is the thesis's rule.
+//! averages image noise out; [`NgvsSelection::Own`] is the thesis's rule and the default: on
+//! the simulator (servo_eval, 40 berries, two models) the consensus ended 0.01 lower, as the
+//! model's errors at displacements of a centimetre outweigh its image-to-image noise.
 
 use serde::Deserialize;
 
@@ -64,7 +66,7 @@ impl Default for NgvsConfig {
             reversals: 2,
             revisit: 0.0005,
             unit: DISPLACEMENT_UNIT_M,
-            selection: NgvsSelection::Consensus,
+            selection: NgvsSelection::Own,
         }
     }
 }
@@ -104,8 +106,7 @@ pub struct NgvsVisit {
     pub predicted: f64,
     /// Per metre.
     pub gradient: [f64; 2],
-    /// Mean prediction for this pose from every visited pose's image (equal to `predicted`
-    /// under [`NgvsSelection::Own`]).
+    /// Mean prediction for this pose from every visited pose's image.
     pub consensus: f64,
 }
 
@@ -114,8 +115,9 @@ pub struct NgvsOutcome {
     /// The final offset (the best visit by `selection`) and its score.
     pub offset: [f64; 2],
     pub predicted: f64,
-    /// The visit the thesis's rule (own prediction) would have ended at.
+    /// The visits each rule picks (one of them is `offset`).
     pub own_best: [f64; 2],
+    pub consensus_best: [f64; 2],
     pub stop: NgvsStop,
     /// Every pose in visiting order (the first is the PBVS pose).
     pub visits: Vec<NgvsVisit>,
@@ -151,9 +153,7 @@ pub fn ngvs(
             gradient: p.gradient,
             consensus: p.accuracy,
         });
-        if config.selection == NgvsSelection::Consensus {
-            views.push(view);
-        }
+        views.push(view);
         report(
             on_step,
             Step::Ngvs {
@@ -208,7 +208,7 @@ pub fn ngvs(
         .max_by(|a, b| a.predicted.total_cmp(&b.predicted))
         .expect("at least one visit")
         .offset;
-    if config.selection == NgvsSelection::Consensus && visits.len() > 1 {
+    if visits.len() > 1 {
         let targets: Vec<[f64; 2]> = visits.iter().map(|v| v.offset).collect();
         let mut sums = vec![0.0; targets.len()];
         for (view, from) in views.iter().zip(&targets) {
@@ -235,17 +235,28 @@ pub fn ngvs(
             visit.consensus = sum / views.len() as f64;
         }
     }
-    let best = *visits
+    let consensus_best = *visits
         .iter()
         .max_by(|a, b| a.consensus.total_cmp(&b.consensus))
         .expect("at least one visit");
+    let (best, score) = match config.selection {
+        NgvsSelection::Consensus => (consensus_best, consensus_best.consensus),
+        NgvsSelection::Own => {
+            let own = *visits
+                .iter()
+                .find(|v| v.offset == own_best)
+                .expect("own_best is a visit");
+            (own, own.predicted)
+        }
+    };
     if best.offset != offset {
         robot.offset(best.offset)?;
     }
     Ok(NgvsOutcome {
         offset: best.offset,
-        predicted: best.consensus,
+        predicted: score,
         own_best,
+        consensus_best: consensus_best.offset,
         stop,
         visits,
     })
@@ -380,10 +391,11 @@ mod tests {
             bias: 0.9,
             calls_from_origin: 0,
         };
-        let out = ngvs(&mut robot, &mut model, &NgvsConfig::default(), &mut |_| {
-            go_on()
-        })
-        .unwrap();
+        let config = NgvsConfig {
+            selection: NgvsSelection::Consensus,
+            ..Default::default()
+        };
+        let out = ngvs(&mut robot, &mut model, &config, &mut |_| go_on()).unwrap();
         // The thesis's rule believes the overrated image and would stay at the PBVS pose ...
         assert_eq!(out.own_best, [0.0, 0.0], "{out:?}");
         // ... the other images outvote it: the end pose is near the true optimum.

@@ -19,8 +19,8 @@ use anyhow::Context;
 use clap::Parser;
 use serde::Serialize;
 use servoing::{
-    AccuracyModel, GbsConfig, NgvsConfig, NgvsStop, OnnxAccuracyModel, PbvsConfig, Robot, Step,
-    View, gbs, ngvs, pbvs,
+    AccuracyModel, GbsConfig, NgvsConfig, NgvsSelection, NgvsStop, OnnxAccuracyModel, PbvsConfig,
+    Robot, Step, View, gbs, ngvs, pbvs,
 };
 use sim::world::{BerryClass, WorldParams};
 
@@ -73,6 +73,17 @@ struct Cli {
     ngvs_max_radius: f64,
     #[arg(long, default_value_t = 12)]
     ngvs_max_iterations: usize,
+    /// NGVS end pose: own (thesis) or consensus (mean prediction of every image on the way).
+    #[arg(long, default_value = "own", value_parser = ["own", "consensus"])]
+    ngvs_selection: String,
+    /// GBS grid half ranges (m; thesis ±3.2 × ±3.9 cm) and the predicted gain it needs to move
+    /// (-1: always, as the thesis).
+    #[arg(long, default_value_t = GbsConfig::default().half_x)]
+    gbs_half_x: f64,
+    #[arg(long, default_value_t = GbsConfig::default().half_y)]
+    gbs_half_y: f64,
+    #[arg(long, default_value_t = GbsConfig::default().min_gain)]
+    gbs_min_gain: f64,
     /// NGVS trajectories to draw.
     #[arg(long, default_value_t = 4)]
     trajectories: usize,
@@ -85,8 +96,8 @@ struct Sample {
     baseline: f64,
     gbs: f64,
     ngvs: f64,
-    /// The thesis's rules: GBS always moves to its best grid point; NGVS ends at the visit
-    /// whose own image predicts the most.
+    /// Alternatives on the same runs: GBS always moving to its best grid point (the thesis);
+    /// NGVS ending at the other selection rule's pick.
     gbs_thesis: f64,
     ngvs_thesis: f64,
     gt: f64,
@@ -157,10 +168,14 @@ fn run_world(
         threshold: cli.ngvs_threshold,
         max_radius: cli.ngvs_max_radius,
         max_iterations: cli.ngvs_max_iterations,
+        selection: match cli.ngvs_selection.as_str() {
+            "consensus" => NgvsSelection::Consensus,
+            _ => NgvsSelection::Own,
+        },
         ..Default::default()
     };
     let pbvs_config = PbvsConfig::default();
-    let gbs_config = GbsConfig::default();
+    let gbs_config = gbs_config(cli);
     let mut out = Vec::new();
     for berry in robot.sim.world.berries.clone() {
         if berry.class == BerryClass::Affected {
@@ -226,7 +241,13 @@ fn run_world(
             match ngvs(&mut robot, model, &ngvs_config, &mut go_on) {
                 Ok(o) => {
                     let acc = robot.accuracy()?;
-                    let thesis = if o.own_best != o.offset && robot.try_offset(o.own_best) {
+                    // The other selection rule's pick on the same run.
+                    let other = if o.offset == o.own_best {
+                        o.consensus_best
+                    } else {
+                        o.own_best
+                    };
+                    let thesis = if other != o.offset && robot.try_offset(other) {
                         robot.accuracy()?
                     } else {
                         acc
@@ -293,8 +314,13 @@ fn run_world(
     Ok(out)
 }
 
-fn gbs_config_min_gain() -> f64 {
-    GbsConfig::default().min_gain
+fn gbs_config(cli: &Cli) -> GbsConfig {
+    GbsConfig {
+        half_x: cli.gbs_half_x,
+        half_y: cli.gbs_half_y,
+        min_gain: cli.gbs_min_gain,
+        ..GbsConfig::default()
+    }
 }
 
 /// Dense grid scan of the true accuracy around the PBVS pose over the GBS range: a coarse
@@ -573,8 +599,8 @@ fn main() -> anyhow::Result<()> {
         "  NGVS: {mean_iter:.1} poses per berry on average, stops {stops:?}; GBS errors {gbs_fail}, NGVS errors {ngvs_fail}"
     );
     println!(
-        "  GBS above moves only for a predicted gain >= {:.2}; NGVS above ends at the consensus pick. The thesis's rules on the same runs:",
-        gbs_config_min_gain()
+        "  GBS above moves only for a predicted gain >= {:.2}; NGVS above ends at the {} pick. The other rules on the same runs:",
+        cli.gbs_min_gain, cli.ngvs_selection
     );
     let rule_stats: Vec<(String, Stats)> = thesis_rules
         .iter()
@@ -592,7 +618,8 @@ fn main() -> anyhow::Result<()> {
         "n": n, "seed": cli.seed, "seconds": secs, "seconds_per_berry": secs / n.max(1) as f64,
         "threads": cli.threads, "noise": !cli.no_noise,
         "world": {"plants_per_row": cli.plants_per_row, "occlusion": cli.occlusion, "light": cli.light},
-        "ngvs": {"gain": cli.ngvs_gain, "clip": cli.ngvs_clip, "threshold": cli.ngvs_threshold, "max_radius": cli.ngvs_max_radius, "max_iterations": cli.ngvs_max_iterations},
+        "ngvs": {"gain": cli.ngvs_gain, "clip": cli.ngvs_clip, "threshold": cli.ngvs_threshold, "max_radius": cli.ngvs_max_radius, "max_iterations": cli.ngvs_max_iterations, "selection": cli.ngvs_selection},
+        "gbs": {"half_x": cli.gbs_half_x, "half_y": cli.gbs_half_y, "min_gain": cli.gbs_min_gain},
         "table_6_5_rmse": table65.map(|t| t.0),
         "thesis_rules": rule_stats.iter().map(|(name, s)| (name.clone(), serde_json::json!({"mean": s.mean, "std": s.std, "margin95": s.margin}))).collect::<serde_json::Map<_, _>>(),
         "table_6_6_cm": {"min": o.min, "max": o.max, "mean": o.mean, "std": o.std, "within_1cm": within},
