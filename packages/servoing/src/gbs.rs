@@ -11,7 +11,10 @@ const MAX_TRIES: usize = 10;
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GbsConfig {
-    /// Half range of the grid along optical x (the thesis's Δx), metres.
+    /// Half range of the grid along optical x (the thesis's Δx), metres. The default is
+    /// ±1.2 cm, not the thesis's ±3.2 × ±3.9 cm: the grid-scan data cover only positions whose
+    /// aim stays on the berry, and beyond that the model extrapolates (servo_eval, 60 berries:
+    /// mean accuracy 0.681 with the thesis's grid, 0.857 with this one, baseline 0.864).
     pub half_x: f64,
     /// Half range along optical y (the thesis's Δz), metres.
     pub half_y: f64,
@@ -27,10 +30,10 @@ pub struct GbsConfig {
 
 impl Default for GbsConfig {
     fn default() -> Self {
-        // 16 × 20 = 320 displacements over ±3.2 cm × ±3.9 cm.
+        // 16 × 20 = 320 displacements (the thesis's count) over ±1.2 cm.
         GbsConfig {
-            half_x: 0.032,
-            half_y: 0.039,
+            half_x: 0.012,
+            half_y: 0.012,
             nx: 16,
             ny: 20,
             min_gain: 0.05,
@@ -177,26 +180,32 @@ mod tests {
     use crate::testing::{FieldModel, PlaneRobot, go_on};
 
     #[test]
-    fn grid_is_the_thesis_grid() {
+    fn grid_has_the_thesis_count_over_its_range() {
         let g = GbsConfig::default().grid();
         assert_eq!(g.len(), 320);
         let max_x = g.iter().map(|d| d[0]).fold(f64::MIN, f64::max);
         let min_y = g.iter().map(|d| d[1]).fold(f64::MAX, f64::min);
-        assert!((max_x - 0.032).abs() < 1e-12 && (min_y + 0.039).abs() < 1e-12);
+        assert!((max_x - 0.012).abs() < 1e-12 && (min_y + 0.012).abs() < 1e-12);
+        let thesis = GbsConfig {
+            half_x: 0.032,
+            half_y: 0.039,
+            ..Default::default()
+        };
+        assert_eq!(thesis.grid().len(), 320);
     }
 
     #[test]
     fn moves_to_the_best_predicted_displacement() {
         let robot_offset = std::rc::Rc::new(std::cell::Cell::new([0.0, 0.0]));
         let mut robot = PlaneRobot::new([1.0, 0.0, 0.5]).sharing(robot_offset.clone());
-        let mut model = FieldModel::new([0.011, -0.017], robot_offset);
+        let mut model = FieldModel::new([0.007, -0.009], robot_offset);
         let out = gbs(&mut robot, &mut model, &GbsConfig::default(), &mut |_| {
             go_on()
         })
         .unwrap();
-        // The nearest grid point to the optimum: spacing 6.4/15 mm in x, 7.8/19 mm in y.
-        assert!((out.offset[0] - 0.011).abs() <= 0.0022, "{out:?}");
-        assert!((out.offset[1] + 0.017).abs() <= 0.0021, "{out:?}");
+        // The nearest grid point to the optimum: spacing 24/15 mm in x, 24/19 mm in y.
+        assert!((out.offset[0] - 0.007).abs() <= 0.0008 + 1e-9, "{out:?}");
+        assert!((out.offset[1] + 0.009).abs() <= 0.00064, "{out:?}");
         assert_eq!(robot.offsets.last(), Some(&out.offset));
         assert_eq!(out.grid.len(), 320);
     }

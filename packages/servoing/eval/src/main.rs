@@ -323,10 +323,15 @@ fn gbs_config(cli: &Cli) -> GbsConfig {
     }
 }
 
-/// Dense grid scan of the true accuracy around the PBVS pose over the GBS range: a coarse
+/// Dense grid scan of the true accuracy around the PBVS pose over the thesis's GBS range: a coarse
 /// grid, then 1 mm steps around its best. Entries are ([x, y, fine?], accuracy).
 fn gt_scan(robot: &mut SimRobot, step: f64) -> anyhow::Result<Vec<([f64; 3], f64)>> {
-    let g = GbsConfig::default();
+    // The thesis's GBS range, wider than our default grid: GT is the best anywhere near.
+    let g = GbsConfig {
+        half_x: 0.032,
+        half_y: 0.039,
+        ..GbsConfig::default()
+    };
     let nx = (2.0 * g.half_x / step).round() as i64;
     let ny = (2.0 * g.half_y / step).round() as i64;
     let mut out = Vec::new();
@@ -529,7 +534,11 @@ fn main() -> anyhow::Result<()> {
             samples.iter().map(|s| s.gbs_thesis).collect(),
         ),
         (
-            "NGVS, own-image pick",
+            if cli.ngvs_selection == "own" {
+                "NGVS, consensus pick"
+            } else {
+                "NGVS, own-image pick"
+            },
             samples.iter().map(|s| s.ngvs_thesis).collect(),
         ),
     ];
