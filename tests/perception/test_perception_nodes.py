@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 HERE = Path(__file__).resolve().parent
+FACED_BERRY = 2  # the berry the sim starts facing (start_facing_berry)
 REPO = HERE.parents[1]
 sys.path.insert(0, str(REPO / "tests" / "interop"))
 sys.path.insert(0, str(REPO / "tests" / "sim"))
@@ -86,7 +87,7 @@ def stack(tmp_path_factory):
     logs = tmp_path_factory.mktemp("perception")
     procs = {
         "sim": Proc("sim", [str(BIN / "sim_node"), "--ros-args", "-p", "camera_rate_hz:=2.0",
-                            "-p", "start_facing_berry:=2", "-p", "start_distance:=0.28",
+                            "-p", f"start_facing_berry:={FACED_BERRY}", "-p", "start_distance:=0.28",
                             "-p", "publish_compressed:=false"], domain_id, logs),
         "detector": Proc("detector", [str(BIN / "detector"), "--ros-args", "-p", f"model:={DETECTOR_MODEL}",
                                       "-p", "confidence:=0.5"], domain_id, logs),
@@ -173,7 +174,9 @@ def test_widest_regions_land_on_the_true_widest_region(stack, outputs):
     g = truths.get(key)
     if g is None:
         pytest.skip("no ground truth with the regions' stamp")
-    big = max(g.berries, key=lambda b: b.visible_pixels)
+    # The berry the sim faces (start_facing_berry:=2); another one can look bigger.
+    big = next((b for b in g.berries if b.berry_id == FACED_BERRY), None)
+    assert big is not None, f"berry {FACED_BERRY} not in the ground truth: {[b.berry_id for b in g.berries]}"
     best = min(valid, key=lambda x: math.hypot(x.u - big.widest_u, x.v - big.widest_v))
     px = math.hypot(best.u - big.widest_u, best.v - big.widest_v)
     # The sim's widest_u/v is the projection of the widest-region point nearest the camera; the
@@ -181,11 +184,12 @@ def test_widest_regions_land_on_the_true_widest_region(stack, outputs):
     size = max(big.bbox.width, big.bbox.height)
     print(f"widest pixel {px:.1f} px from the sim's, berry {size} px")
     assert px < 0.15 * size, f"widest pixel off by {px:.1f} px on a {size} px berry"
-    # 3D: the sim put the camera 0.28 m from this berry's widest region (start_distance), on
-    # its axis; the lifted point must sit there (the sim's point is in the world frame).
+    # 3D: the sim put the camera 0.28 m from the centre of this berry's widest cross-section
+    # (start_distance); the lifted point is on the near surface, one radius (berries are 2-5 cm
+    # wide) closer.
     p = best.point_camera
     print(f"widest region at {p.x:.3f} {p.y:.3f} {p.z:.3f} m in the camera frame")
-    assert abs(p.z - 0.28) < 0.02, f"widest region {p.z:.3f} m deep, the camera is 0.28 m away"
+    assert 0.28 - 0.03 < p.z < 0.28, f"widest region {p.z:.3f} m deep, the camera is 0.28 m from its centre"
     # And it deprojects back to its own pixel through the D435 intrinsics (fx = fy ~ 625).
     u = 625.2 * p.x / p.z + 319.5
     assert abs(u - best.u) < 2.0, (u, best.u)
