@@ -3,10 +3,11 @@
 
 use serde::Deserialize;
 
+use crate::model::predict_each;
 use crate::{AccuracyModel, OnStep, Result, Robot, ServoError, Step, finite, report};
 
 /// Displacements tried, best predicted first, before GBS gives up on reaching one.
-const MAX_TRIES: usize = 10;
+pub const GBS_MAX_TRIES: usize = 10;
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -42,6 +43,16 @@ impl Default for GbsConfig {
 }
 
 impl GbsConfig {
+    /// The thesis's grid: ±3.2 cm × ±3.9 cm, always moving.
+    pub fn thesis() -> Self {
+        GbsConfig {
+            half_x: 0.032,
+            half_y: 0.039,
+            min_gain: -1.0,
+            ..GbsConfig::default()
+        }
+    }
+
     pub fn validate(&self) -> Result<()> {
         finite("gbs.half_x", self.half_x, true)?;
         finite("gbs.half_y", self.half_y, true)?;
@@ -97,14 +108,7 @@ pub fn gbs(
     let grid = config.grid();
     let mut asked = grid.clone();
     asked.push([0.0, 0.0]);
-    let mut predictions = model.predict(&view, &asked)?;
-    if predictions.len() != asked.len() {
-        return Err(ServoError::Model(format!(
-            "{} predictions for {} displacements",
-            predictions.len(),
-            asked.len()
-        )));
-    }
+    let mut predictions = predict_each(model, &view, &asked)?;
     let stay = predictions
         .pop()
         .expect("asked for the stay prediction")
@@ -138,10 +142,10 @@ pub fn gbs(
         });
     }
     // The best predicted displacement the arm can reach: grid corners can lie outside the
-    // workspace; after MAX_TRIES unreachable ones the last reason is returned.
+    // workspace; after GBS_MAX_TRIES unreachable ones the last reason is returned.
     let mut last = String::new();
     let mut chosen = None;
-    for &(i, predicted) in ranked.iter().take(MAX_TRIES) {
+    for &(i, predicted) in ranked.iter().take(GBS_MAX_TRIES) {
         match robot.offset(grid[i]) {
             Ok(()) => {
                 chosen = Some((grid[i], predicted));
@@ -153,7 +157,7 @@ pub fn gbs(
     }
     let Some((best, predicted)) = chosen else {
         return Err(ServoError::Unreachable(format!(
-            "none of the {MAX_TRIES} best GBS displacements is reachable: {last}"
+            "none of the {GBS_MAX_TRIES} best GBS displacements is reachable: {last}"
         )));
     };
     report(
@@ -186,12 +190,10 @@ mod tests {
         let max_x = g.iter().map(|d| d[0]).fold(f64::MIN, f64::max);
         let min_y = g.iter().map(|d| d[1]).fold(f64::MAX, f64::min);
         assert!((max_x - 0.012).abs() < 1e-12 && (min_y + 0.012).abs() < 1e-12);
-        let thesis = GbsConfig {
-            half_x: 0.032,
-            half_y: 0.039,
-            ..Default::default()
-        };
-        assert_eq!(thesis.grid().len(), 320);
+        let thesis = GbsConfig::thesis().grid();
+        assert_eq!(thesis.len(), 320);
+        let max_y = thesis.iter().map(|d| d[1]).fold(f64::MIN, f64::max);
+        assert!((max_y - 0.039).abs() < 1e-12);
     }
 
     #[test]
@@ -282,7 +284,7 @@ mod tests {
         assert!(robot.offsets.is_empty(), "no motion: {:?}", robot.offsets);
         // The thesis's rule moves to the best grid point anyway.
         let always = GbsConfig {
-            min_gain: -1.0,
+            min_gain: GbsConfig::thesis().min_gain,
             ..Default::default()
         };
         let mut model = FieldModel::new([0.001, 0.0], cell.clone());

@@ -37,7 +37,7 @@ mod pbvs;
 mod tracking;
 mod view;
 
-pub use gbs::{GbsConfig, GbsOutcome, gbs};
+pub use gbs::{GBS_MAX_TRIES, GbsConfig, GbsOutcome, gbs};
 pub use model::{AccuracyModel, DISPLACEMENT_UNIT_M, OnnxAccuracyModel, Prediction};
 pub use ngvs::{NgvsConfig, NgvsOutcome, NgvsSelection, NgvsStop, NgvsVisit, ngvs};
 pub use pbvs::{PbvsConfig, PbvsOutcome, pbvs, track};

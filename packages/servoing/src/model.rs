@@ -24,6 +24,23 @@ pub trait AccuracyModel {
     fn predict(&mut self, view: &View, displacements: &[[f64; 2]]) -> Result<Vec<Prediction>>;
 }
 
+/// [`AccuracyModel::predict`], refusing an answer whose length is not one per displacement.
+pub(crate) fn predict_each(
+    model: &mut dyn AccuracyModel,
+    view: &View,
+    displacements: &[[f64; 2]],
+) -> Result<Vec<Prediction>> {
+    let predictions = model.predict(view, displacements)?;
+    if predictions.len() != displacements.len() {
+        return Err(ServoError::Model(format!(
+            "{} predictions for {} displacements",
+            predictions.len(),
+            displacements.len()
+        )));
+    }
+    Ok(predictions)
+}
+
 /// The committed ONNX model (`models/accuracy/accuracy.onnx`) on ONNX Runtime.
 ///
 /// Graph contract (checked at load): inputs `image` f32 `[1, 3, S, S]` (RGB, 0–1, S = the

@@ -16,6 +16,7 @@
 
 use serde::Deserialize;
 
+use crate::model::predict_each;
 use crate::{
     AccuracyModel, DISPLACEMENT_UNIT_M, OnStep, Result, Robot, ServoError, Step, View, finite,
     report,
@@ -203,11 +204,10 @@ pub fn ngvs(
         offset = next;
         last_step = Some(step);
     };
-    let own_best = visits
+    let own_best = *visits
         .iter()
         .max_by(|a, b| a.predicted.total_cmp(&b.predicted))
-        .expect("at least one visit")
-        .offset;
+        .expect("at least one visit");
     if visits.len() > 1 {
         let targets: Vec<[f64; 2]> = visits.iter().map(|v| v.offset).collect();
         let mut sums = vec![0.0; targets.len()];
@@ -216,14 +216,7 @@ pub fn ngvs(
                 .iter()
                 .map(|t| [t[0] - from[0], t[1] - from[1]])
                 .collect();
-            let predictions = model.predict(view, &displacements)?;
-            if predictions.len() != displacements.len() {
-                return Err(ServoError::Model(format!(
-                    "{} predictions for {} displacements",
-                    predictions.len(),
-                    displacements.len()
-                )));
-            }
+            let predictions = predict_each(model, view, &displacements)?;
             for (sum, p) in sums.iter_mut().zip(&predictions) {
                 if !p.accuracy.is_finite() {
                     return Err(ServoError::Model(format!("non-finite prediction {p:?}")));
@@ -241,13 +234,7 @@ pub fn ngvs(
         .expect("at least one visit");
     let (best, score) = match config.selection {
         NgvsSelection::Consensus => (consensus_best, consensus_best.consensus),
-        NgvsSelection::Own => {
-            let own = *visits
-                .iter()
-                .find(|v| v.offset == own_best)
-                .expect("own_best is a visit");
-            (own, own.predicted)
-        }
+        NgvsSelection::Own => (own_best, own_best.predicted),
     };
     if best.offset != offset {
         robot.offset(best.offset)?;
@@ -255,7 +242,7 @@ pub fn ngvs(
     Ok(NgvsOutcome {
         offset: best.offset,
         predicted: score,
-        own_best,
+        own_best: own_best.offset,
         consensus_best: consensus_best.offset,
         stop,
         visits,

@@ -225,7 +225,11 @@ fn run_world(
                     // Where the thesis's GBS (no margin) goes: its best reachable grid point.
                     let mut ranked = o.grid.clone();
                     ranked.sort_by(|a, b| b.1.total_cmp(&a.1));
-                    let thesis = match ranked.iter().take(10).find(|g| robot.try_offset(g.0)) {
+                    let thesis = match ranked
+                        .iter()
+                        .take(servoing::GBS_MAX_TRIES)
+                        .find(|g| robot.try_offset(g.0))
+                    {
                         Some(_) => robot.accuracy()?,
                         None => acc,
                     };
@@ -327,11 +331,7 @@ fn gbs_config(cli: &Cli) -> GbsConfig {
 /// grid, then 1 mm steps around its best. Entries are ([x, y, fine?], accuracy).
 fn gt_scan(robot: &mut SimRobot, step: f64) -> anyhow::Result<Vec<([f64; 3], f64)>> {
     // The thesis's GBS range, wider than our default grid: GT is the best anywhere near.
-    let g = GbsConfig {
-        half_x: 0.032,
-        half_y: 0.039,
-        ..GbsConfig::default()
-    };
+    let g = GbsConfig::thesis();
     let nx = (2.0 * g.half_x / step).round() as i64;
     let ny = (2.0 * g.half_y / step).round() as i64;
     let mut out = Vec::new();
