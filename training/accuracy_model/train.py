@@ -10,8 +10,12 @@ here and against finite differences in Rust (packages/servoing/tests/onnx_model.
     .venv-train/bin/python training/accuracy_model/train.py \
         --data data/accuracy/set1/grid --out models/accuracy
 
-Graph contract: inputs `image` f32 [1, 3, 96, 96] (RGB 0-1) and `displacement` f32 [N, 2]
-(cm, camera optical x right / y down); outputs `accuracy` [N] and `gradient` [N, 2] (per cm).
+Graph contract: inputs `image` f32 [1, C, 96, 96] (RGB 0-1, and with `--channels 4` the aligned
+depth as a fourth channel, see DEPTH_*) and `displacement` f32 [N, 2] (cm, camera optical x
+right / y down); outputs `accuracy` [N] and `gradient` [N, 2] (per cm).
+
+    .venv-train/bin/python training/accuracy_model/train.py --channels 4 \
+        --data data/accuracy/set4/grid --out models/accuracy
 """
 
 import argparse
@@ -32,6 +36,18 @@ MASK64 = (1 << 64) - 1
 SIDE = 96
 # Displacements enter the MLP as cm / D_SCALE (keeps tanh inputs in range for ±4 cm).
 D_SCALE = 2.0
+# Depth channel: z-depth around the camera's distance to the widest region (rho = 28 cm),
+# ((clamp((z - 0.28) / 0.05, -1, 1) + 1) / 2) quantised to 1/255; no return reads as far (1).
+# The Rust side (servoing::View) encodes it the same way.
+DEPTH_CENTRE_M = 0.28
+DEPTH_HALF_RANGE_M = 0.05
+
+
+def depth_channel(mm: np.ndarray) -> np.ndarray:
+    z = mm.astype(np.float64) / 1000.0  # float64, as the Rust side computes it
+    c = np.clip((z - DEPTH_CENTRE_M) / DEPTH_HALF_RANGE_M, -1.0, 1.0)
+    c[mm == 0] = 1.0
+    return np.round((c + 1.0) / 2.0 * 255.0).astype(np.uint8)
 
 
 def split_of(world_seed: int, berry: int) -> int:
@@ -42,13 +58,13 @@ def split_of(world_seed: int, berry: int) -> int:
 
 
 class AccuracyNet(nn.Module):
-    def __init__(self, feat=64, dh=32, fh=64, fh2=32):
+    def __init__(self, channels=3, feat=64, dh=32, fh=64, fh2=32):
         super().__init__()
         # Image branch: the crop at half resolution (0.9 mm per pixel at rho) through four
         # stride-2 convolutions; flattened, not pooled, so where things sit in the view counts.
         self.cnn = nn.Sequential(
             nn.AvgPool2d(2),
-            nn.Conv2d(3, 16, 3, 2, 1), nn.ReLU(),
+            nn.Conv2d(channels, 16, 3, 2, 1), nn.ReLU(),
             nn.Conv2d(16, 32, 3, 2, 1), nn.ReLU(),
             nn.Conv2d(32, 64, 3, 2, 1), nn.ReLU(),
             nn.Conv2d(64, 64, 3, 2, 1), nn.ReLU(),
@@ -99,18 +115,24 @@ class Export(nn.Module):
         return self.net.forward_with_gradient(image, displacement)
 
 
-def load(folders):
+def load(folders, channels=3):
     """Grid-scan folders of one or more exports (their worlds must differ), image paths joined."""
     positions = []
     for data in folders:
         for line in open(os.path.join(data, "positions.jsonl")):
             p = json.loads(line)
             p["image"] = os.path.join(data, p["image"])
+            if p.get("depth_image"):
+                p["depth_image"] = os.path.join(data, p["depth_image"])
+            elif channels == 4:
+                raise SystemExit(f"{data}: positions without depth_image (export again: the RGB-D model needs depth crops)")
             positions.append(p)
     t = time.time()
-    images = np.zeros((len(positions), SIDE, SIDE, 3), np.uint8)
+    images = np.zeros((len(positions), SIDE, SIDE, channels), np.uint8)
     for i, p in enumerate(positions):
-        images[i] = np.asarray(Image.open(p["image"]).convert("RGB"))
+        images[i, :, :, :3] = np.asarray(Image.open(p["image"]).convert("RGB"))
+        if channels == 4:
+            images[i, :, :, 3] = depth_channel(np.asarray(Image.open(p["depth_image"])))
     print(f"{len(positions)} positions, images loaded in {time.time() - t:.0f} s")
     berries = defaultdict(list)
     for i, p in enumerate(positions):
@@ -198,6 +220,7 @@ def main():
     ap.add_argument("--batch", type=int, default=128)
     ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--channels", type=int, choices=(3, 4), default=3, help="4: RGB + aligned depth")
     args = ap.parse_args()
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
@@ -205,7 +228,7 @@ def main():
     random.seed(args.seed)
     started = time.time()
 
-    positions, images, berries, xy, acc, split = load(args.data)
+    positions, images, berries, xy, acc, split = load(args.data, args.channels)
     keys = [sorted(k for k in berries if split[k] == s) for s in range(3)]
     print(f"berries train/val/test: {[len(k) for k in keys]}")
     # Fixed held-out sets: Algorithm 2 (|d| < 0.5 cm) as the thesis evaluates, and the mixed
@@ -215,7 +238,7 @@ def main():
     test_mixed = draw_pairs(keys[2], berries, xy, np.random.default_rng(3), 4000)
     test_exporter = exporter_test_pairs(args.data, positions)
 
-    net = AccuracyNet()
+    net = AccuracyNet(args.channels)
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
     steps = args.epochs * math.ceil(args.pairs_per_epoch / args.batch)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=args.lr, total_steps=steps)
@@ -226,7 +249,11 @@ def main():
         total, n = 0.0, 0
         for img, d, y in batches(train_pairs, images, xy, acc, args.batch, True, rng):
             # Light photometric jitter: the sun and the camera's exposure vary.
-            img = (img * (0.85 + 0.3 * torch.rand(len(img), 1, 1, 1))).clamp(0, 1)
+            img = img.clone()
+            img[:, :3] = (img[:, :3] * (0.85 + 0.3 * torch.rand(len(img), 1, 1, 1))).clamp(0, 1)
+            if args.channels == 4:
+                # The D435's depth noise at 28 cm is a millimetre or two (thesis Table 5.1).
+                img[:, 3] = (img[:, 3] + 0.015 * torch.randn_like(img[:, 3])).clamp(0, 1)
             loss = F.mse_loss(net(img, d), y)
             opt.zero_grad()
             loss.backward()
@@ -263,7 +290,7 @@ def main():
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, "accuracy.onnx")
     export = Export(net).eval()
-    ex_img = torch.zeros(1, 3, SIDE, SIDE)
+    ex_img = torch.zeros(1, args.channels, SIDE, SIDE)
     ex_d = torch.zeros(5, 2)
     torch.onnx.export(
         export, (ex_img, ex_d), path, dynamo=False, opset_version=17,
@@ -279,7 +306,9 @@ def main():
         "displacement_unit": "cm",
         "displacement_axes": "camera optical x right, y down",
         "view_side": str(SIDE),
-        "image": "RGB float 0-1, NCHW, batch 1",
+        "image": "RGB float 0-1, NCHW, batch 1" if args.channels == 3 else
+                 f"R, G, B, depth float 0-1, NCHW, batch 1; depth = (clamp((z_m - {DEPTH_CENTRE_M}) / {DEPTH_HALF_RANGE_M}, -1, 1) + 1) / 2 quantised to 1/255, no return = 1",
+        "channels": str(args.channels),
         "outputs": "accuracy [N]; gradient [N,2] = d accuracy / d displacement (per cm), analytic",
         "train_seed": str(args.seed),
         "data": f"{len(positions)} grid positions, {sum(len(k) for k in keys)} berries, {n_worlds} worlds",

@@ -45,9 +45,32 @@ def rgbd_layout(data: Path) -> Path:
     return root / "dataset.yaml"
 
 
+def merged(exports: list[Path]) -> Path:
+    """Several exports as one data set: hard links under data/merged_<names>, prefixed by export."""
+    if len(exports) == 1:
+        return exports[0]
+    root = exports[0].parent / ("merged_" + "_".join(e.name for e in exports))
+    for k, export in enumerate(exports):
+        for split in ("train", "val", "test"):
+            for sub in ("images", "images_rgbd", "labels"):
+                src = export / split / sub
+                if not src.is_dir():
+                    continue
+                dst = root / split / sub
+                dst.mkdir(parents=True, exist_ok=True)
+                for f in src.iterdir():
+                    if f.suffix != ".cache" and not (dst / f"e{k}_{f.name}").exists():
+                        os.link(f, dst / f"e{k}_{f.name}")
+    yaml = (exports[0] / "dataset.yaml").read_text()
+    yaml = "\n".join(f"path: {root}" if l.startswith("path:") else l for l in yaml.splitlines())
+    (root / "dataset.yaml").write_text(f"# merged from {', '.join(map(str, exports))}\n{yaml}\n")
+    return root
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", type=Path, default=Path("data/seg"))
+    ap.add_argument("--data", type=Path, nargs="+", default=[Path("data/seg")],
+                    help="one or more sim_export folders (several are merged by hard links)")
     ap.add_argument("--channels", type=int, choices=(3, 4), default=3)
     ap.add_argument("--model", default="yolo11n-seg.yaml", help="architecture; built from yaml, no weights")
     ap.add_argument("--imgsz", type=int, default=320)
@@ -59,8 +82,12 @@ def main() -> None:
     ap.add_argument("--tag", default="", help="suffix of the run and model names (e.g. _e10)")
     ap.add_argument("--weights", type=Path, help="start from this checkpoint (.pt) instead of random weights")
     ap.add_argument("--hours", type=float, help="train for this long instead of --epochs (ultralytics fits the schedule)")
+    ap.add_argument("--lr0", type=float, help="fixed AdamW learning rate (fine-tuning); default: ultralytics' auto optimiser")
+    ap.add_argument("--warmup-epochs", type=float, default=3.0,
+                    help="ultralytics' warm-up (its bias lr starts at 0.1: use 0 when fine-tuning)")
     ap.add_argument("--export-only", type=Path, help="skip training: validate and export this run's best.pt")
     args = ap.parse_args()
+    args.data = merged(args.data)
 
     data_yaml = (args.data / "dataset.yaml").resolve() if args.channels == 3 else rgbd_layout(args.data.resolve())
     if args.channels == 3:
@@ -78,10 +105,13 @@ def main() -> None:
     else:
         model = YOLO(str(args.weights)) if args.weights else YOLO(args.model)
         extra = {"time": args.hours} if args.hours else {}
+        if args.lr0:
+            extra |= {"optimizer": "AdamW", "lr0": args.lr0, "lrf": 0.1}
         model.train(**extra,
             data=str(data_yaml), imgsz=args.imgsz, epochs=args.epochs, batch=args.batch, seed=args.seed,
             deterministic=True, device="cpu", workers=args.workers, plots=False, amp=False, cache="ram",
             project=str(Path("runs").resolve()), name=name, exist_ok=True, verbose=False, patience=0,
+            warmup_epochs=args.warmup_epochs,
         )
         train_s = time.time() - started
         best_pt = Path(model.trainer.save_dir) / "weights" / "best.pt"
@@ -94,7 +124,7 @@ def main() -> None:
     summary = {
         "model": args.model, "init_weights": str(args.weights) if args.weights else None,
         "hours": args.hours, "channels": args.channels, "imgsz": args.imgsz, "epochs": args.epochs,
-        "batch": args.batch, "seed": args.seed, "data": str(args.data), "train_seconds": None if train_s != train_s else round(train_s),
+        "batch": args.batch, "seed": args.seed, "lr0": args.lr0, "warmup_epochs": args.warmup_epochs, "data": str(args.data), "train_seconds": None if train_s != train_s else round(train_s),
         "val_mask_map50_95": float(metrics.seg.map), "val_mask_map50": float(metrics.seg.map50),
         "val_box_map50_95": float(metrics.box.map),
         "train_images": len(list((args.data / "train" / "images").glob("*.png"))),

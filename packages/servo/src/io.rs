@@ -59,6 +59,9 @@ pub struct Io {
     q: Option<ArmJoints>,
     image: Subscription<Image>,
     image_latest: Option<Image>,
+    depth: Subscription<Image>,
+    /// The last few aligned depth frames, to pair with the colour frame by stamp.
+    depth_recent: std::collections::VecDeque<Image>,
     info: Subscription<CameraInfo>,
     info_latest: Option<CameraInfo>,
     reading: Subscription<SpectrometerReading>,
@@ -66,6 +69,9 @@ pub struct Io {
     bad_messages: u64,
     rho: f64,
 }
+
+/// Depth frames kept for pairing with the colour frame (a few at 30 Hz).
+const DEPTH_FRAMES_KEPT: usize = 4;
 
 fn wait(seconds: f64) -> Duration {
     Duration::from_secs_f64(seconds.max(0.0))
@@ -85,6 +91,10 @@ impl Io {
         let regions = node.subscription("/strawberry/widest_regions", QosClass::Reliable)?;
         let joints = node.subscription("/joint_states", QosClass::Reliable)?;
         let image = node.subscription("/camera/camera/color/image_raw", QosClass::SensorData)?;
+        let depth = node.subscription(
+            "/camera/camera/aligned_depth_to_color/image_raw",
+            QosClass::SensorData,
+        )?;
         let info = node.subscription("/camera/camera/color/camera_info", QosClass::Reliable)?;
         let reading = node.subscription("/spectrometer/reading", QosClass::Reliable)?;
         let rho = node.params().get().rho;
@@ -104,6 +114,8 @@ impl Io {
             q: None,
             image,
             image_latest: None,
+            depth,
+            depth_recent: Default::default(),
             info,
             info_latest: None,
             reading,
@@ -166,6 +178,18 @@ impl Io {
                 Ok(Some((m, _))) => self.image_latest = Some(m),
                 Ok(None) => break,
                 Err(e) => self.bad("image", e),
+            }
+        }
+        loop {
+            match self.depth.take() {
+                Ok(Some((m, _))) => {
+                    if self.depth_recent.len() == DEPTH_FRAMES_KEPT {
+                        self.depth_recent.pop_front();
+                    }
+                    self.depth_recent.push_back(m);
+                }
+                Ok(None) => break,
+                Err(e) => self.bad("depth image", e),
             }
         }
         loop {
@@ -371,18 +395,21 @@ impl Io {
         Vec::new()
     }
 
-    /// The model's view around the spectrometer's aim in the latest colour image.
+    /// The model's view around the spectrometer's aim in the latest colour image, with the
+    /// aligned depth of the same stamp (else the newest) for RGB-D models.
     fn view(&self) -> Option<View> {
         let (image, info) = (self.image_latest.as_ref()?, self.info_latest.as_ref()?);
-        let rgb: Vec<u8> = match image.encoding.as_str() {
-            "rgb8" => image.data.to_vec(),
-            "bgr8" => image
-                .data
-                .chunks_exact(3)
-                .flat_map(|p| [p[2], p[1], p[0]])
-                .collect(),
-            other => {
-                tracing::warn!("colour image encoding {other}: no view for the model");
+        let colour = match camera::decode_image(image) {
+            Ok(d) if d.rgb8().is_some() => d,
+            Ok(d) => {
+                tracing::warn!(
+                    "colour image encoding {}: no view for the model",
+                    d.encoding.as_ros()
+                );
+                return None;
+            }
+            Err(e) => {
+                tracing::warn!("colour image: {e}; no view for the model");
                 return None;
             }
         };
@@ -393,7 +420,51 @@ impl Io {
             self.kin.projector_below_camera(),
             self.rho,
         );
-        View::crop(&rgb, image.width, image.height, centre, VIEW_SIDE).ok()
+        let view = View::crop(
+            colour.rgb8()?,
+            colour.width,
+            colour.height,
+            centre,
+            VIEW_SIDE,
+        )
+        .ok()?;
+        let depth = self
+            .depth_recent
+            .iter()
+            .rev()
+            .find(|d| d.header.stamp == image.header.stamp)
+            .or(self.depth_recent.back());
+        let Some(depth) = depth else {
+            return Some(view);
+        };
+        let decoded = match camera::decode_image(depth) {
+            Ok(d) if d.depth_m().is_some() => d,
+            Ok(d) => {
+                tracing::warn!("depth encoding {}: a view without depth", d.encoding.as_ros());
+                return Some(view);
+            }
+            Err(e) => {
+                tracing::warn!("depth image: {e}; a view without depth");
+                return Some(view);
+            }
+        };
+        if (decoded.width, decoded.height) != (colour.width, colour.height) {
+            tracing::warn!(
+                "depth {}x{} is not aligned to colour {}x{}: a view without depth",
+                decoded.width,
+                decoded.height,
+                colour.width,
+                colour.height
+            );
+            return Some(view);
+        }
+        let mm: Vec<u16> = decoded
+            .depth_m()?
+            .iter()
+            .map(|&z| camera::depth_m_to_mm(z, 0.0, f32::MAX))
+            .collect();
+        let crop = View::crop_depth(&mm, decoded.width, decoded.height, centre, VIEW_SIDE).ok()?;
+        view.with_depth(crop).ok()
     }
 
     /// Move the arm to `q` and let it settle; a stop cancels the trajectory and waits for

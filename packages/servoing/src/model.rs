@@ -43,13 +43,14 @@ pub(crate) fn predict_each(
 
 /// The committed ONNX model (`models/accuracy/accuracy.onnx`) on ONNX Runtime.
 ///
-/// Graph contract (checked at load): inputs `image` f32 `[1, 3, S, S]` (RGB, 0–1, S = the
-/// view side) and `displacement` f32 `[N, 2]` (cm, optical x right / y down); outputs
-/// `accuracy` `[N]` and `gradient` `[N, 2]` (d accuracy / d cm, computed analytically
-/// inside the graph).
+/// Graph contract (checked at load): inputs `image` f32 `[1, C, S, S]` (RGB 0–1, S = the
+/// view side; C = 4 adds the aligned depth, see [`View::depth_channel`]) and `displacement`
+/// f32 `[N, 2]` (cm, optical x right / y down); outputs `accuracy` `[N]` and `gradient`
+/// `[N, 2]` (d accuracy / d cm, computed analytically inside the graph).
 pub struct OnnxAccuracyModel {
     model: inference::Model,
     side: u32,
+    channels: usize,
     image: Vec<f32>,
 }
 
@@ -58,6 +59,7 @@ impl std::fmt::Debug for OnnxAccuracyModel {
         f.debug_struct("OnnxAccuracyModel")
             .field("path", &self.model.path())
             .field("side", &self.side)
+            .field("channels", &self.channels)
             .finish()
     }
 }
@@ -79,11 +81,11 @@ impl OnnxAccuracyModel {
             ))));
         }
         let image = &model.inputs()[0];
-        let side = match image.shape.as_slice() {
-            [1 | -1, 3, h, w] if h == w && *h > 0 => *h as u32,
+        let (channels, side) = match image.shape.as_slice() {
+            [1 | -1, c @ (3 | 4), h, w] if h == w && *h > 0 => (*c as usize, *h as u32),
             s => {
                 return Err(model_err(model.mismatch(format!(
-                    "input 'image' must be [1, 3, S, S] with a fixed S, found {s:?}"
+                    "input 'image' must be [1, 3, S, S] (RGB) or [1, 4, S, S] (RGB-D) with a fixed S, found {s:?}"
                 ))));
             }
         };
@@ -96,6 +98,7 @@ impl OnnxAccuracyModel {
         Ok(OnnxAccuracyModel {
             model,
             side,
+            channels,
             image: Vec::new(),
         })
     }
@@ -103,6 +106,11 @@ impl OnnxAccuracyModel {
     /// The view side the graph takes.
     pub fn side(&self) -> u32 {
         self.side
+    }
+
+    /// Whether the graph takes the aligned depth as a fourth channel.
+    pub fn needs_depth(&self) -> bool {
+        self.channels == 4
     }
 
     /// The model's ONNX metadata (the card's key facts: data seed, metrics).
@@ -138,10 +146,27 @@ impl AccuracyModel for OnnxAccuracyModel {
         }
         // HWC bytes -> CHW floats in 0..1, reusing the buffer across calls.
         let plane = (self.side * self.side) as usize;
-        self.image.resize(plane * 3, 0.0);
+        self.image.resize(plane * self.channels, 0.0);
         for (i, px) in view.rgb.chunks_exact(3).enumerate() {
             for (c, &value) in px.iter().enumerate() {
                 self.image[c * plane + i] = value as f32 / 255.0;
+            }
+        }
+        if self.channels == 4 {
+            let depth = view.depth_mm.as_ref().ok_or_else(|| {
+                ServoError::Model(
+                    "the accuracy model takes RGB-D views and this view has no depth (is the aligned depth topic published?)"
+                        .into(),
+                )
+            })?;
+            if depth.len() != plane {
+                return Err(ServoError::Model(format!(
+                    "view depth has {} values, the model takes {plane}",
+                    depth.len()
+                )));
+            }
+            for (dst, &mm) in self.image[3 * plane..].iter_mut().zip(depth) {
+                *dst = View::depth_channel(mm);
             }
         }
         let d: Vec<f32> = displacements
@@ -157,7 +182,10 @@ impl AccuracyModel for OnnxAccuracyModel {
         let side = self.side as i64;
         let outputs = self
             .model
-            .run(&[(&[1, 3, side, side], &self.image), (&[n as i64, 2], &d)])
+            .run(&[
+                (&[1, self.channels as i64, side, side], &self.image),
+                (&[n as i64, 2], &d),
+            ])
             .map_err(model_err)?;
         let (acc, grad) = (&outputs[0].1, &outputs[1].1);
         if acc.len() != n || grad.len() != 2 * n {

@@ -1,16 +1,25 @@
-//! The image the accuracy model looks at: a square RGB crop of the colour image around where
-//! the spectrometer aims, as the grid-scan data set saves it (`sim::gridscan`).
+//! The image the accuracy model looks at: a square crop of the colour image (and of the
+//! aligned depth, for RGB-D models) around where the spectrometer aims, as the grid-scan data
+//! set saves it (`sim::gridscan`).
 
 use crate::{Result, ServoError};
 
 /// Side of the crop, pixels (the data set's `VIEW_SIZE`).
 pub const VIEW_SIDE: u32 = 96;
 
-/// A square RGB8 image, rows top to bottom, 3 bytes per pixel.
+/// The depth channel of RGB-D accuracy models is z-depth around the camera's distance to the
+/// widest region (ρ = 28 cm): `(clamp((z − 0.28) / 0.05, −1, 1) + 1) / 2`, quantised to 1/255
+/// as training stored it (training/accuracy_model/train.py); no return reads as far (1).
+pub const DEPTH_CENTRE_M: f64 = 0.28;
+pub const DEPTH_HALF_RANGE_M: f64 = 0.05;
+
+/// A square RGB8 image, rows top to bottom, 3 bytes per pixel, with optionally the aligned
+/// depth of the same pixels in millimetres (0: no return).
 #[derive(Debug, Clone, PartialEq)]
 pub struct View {
     pub side: u32,
     pub rgb: Vec<u8>,
+    pub depth_mm: Option<Vec<u16>>,
 }
 
 impl View {
@@ -23,7 +32,76 @@ impl View {
                 rgb.len()
             )));
         }
-        Ok(View { side, rgb })
+        Ok(View {
+            side,
+            rgb,
+            depth_mm: None,
+        })
+    }
+
+    /// The same view with its aligned depth (millimetres, one per pixel).
+    pub fn with_depth(mut self, depth_mm: Vec<u16>) -> Result<View> {
+        let want = self.side as usize * self.side as usize;
+        if depth_mm.len() != want {
+            return Err(ServoError::Model(format!(
+                "view of side {} needs {want} depth values, got {}",
+                self.side,
+                depth_mm.len()
+            )));
+        }
+        self.depth_mm = Some(depth_mm);
+        Ok(self)
+    }
+
+    /// The model's depth channel value for one depth pixel.
+    pub fn depth_channel(mm: u16) -> f32 {
+        if mm == 0 {
+            return 1.0;
+        }
+        let c = ((mm as f64 / 1000.0 - DEPTH_CENTRE_M) / DEPTH_HALF_RANGE_M).clamp(-1.0, 1.0);
+        // Python's np.round: half to even.
+        (((c + 1.0) / 2.0 * 255.0).round_ties_even() / 255.0) as f32
+    }
+
+    /// The `side`×`side` crop of a `width`×`height` depth image (millimetres) centred on
+    /// `centre`, rounded as [`View::crop`]; outside the image reads 0 (no return).
+    pub fn crop_depth(
+        depth_mm: &[u16],
+        width: u32,
+        height: u32,
+        centre: (f64, f64),
+        side: u32,
+    ) -> Result<Vec<u16>> {
+        let (w, h) = (width as usize, height as usize);
+        if depth_mm.len() != w * h {
+            return Err(ServoError::Robot(format!(
+                "depth image {width}x{height} needs {} values, got {}",
+                w * h,
+                depth_mm.len()
+            )));
+        }
+        if !(centre.0.is_finite() && centre.1.is_finite()) {
+            return Err(ServoError::Robot(format!(
+                "crop centre {centre:?} is not finite"
+            )));
+        }
+        let x0 = (centre.0 - side as f64 / 2.0).round() as i64;
+        let y0 = (centre.1 - side as f64 / 2.0).round() as i64;
+        let mut out = vec![0u16; side as usize * side as usize];
+        for y in 0..side as i64 {
+            let sy = y0 + y;
+            if sy < 0 || sy >= h as i64 {
+                continue;
+            }
+            for x in 0..side as i64 {
+                let sx = x0 + x;
+                if sx >= 0 && sx < w as i64 {
+                    out[y as usize * side as usize + x as usize] =
+                        depth_mm[sy as usize * w + sx as usize];
+                }
+            }
+        }
+        Ok(out)
     }
 
     /// The `side`×`side` crop of a `width`×`height` RGB8 image centred on pixel `centre`
@@ -101,6 +179,26 @@ mod tests {
         assert!(View::crop(&[0; 36], 4, 3, (f64::NAN, 1.0), 2).is_err());
         assert!(View::new(2, vec![0; 11]).is_err());
         assert!(View::new(0, vec![]).is_err());
+    }
+
+    #[test]
+    fn depth_crop_and_channel_match_the_training_encoding() {
+        let depth: Vec<u16> = (0..12).map(|i| 270 + i as u16).collect();
+        let d = View::crop_depth(&depth, 4, 3, (2.0, 1.5), 2).unwrap();
+        assert_eq!(d, [275, 276, 279, 280]);
+        assert_eq!(View::crop_depth(&depth, 4, 3, (0.0, 0.0), 2).unwrap(), [0, 0, 0, 270]);
+        assert!(View::crop_depth(&depth[..5], 4, 3, (1.0, 1.0), 2).is_err());
+        // rho itself sits mid-range; 23 cm and nearer clip to 0, 33 cm and beyond (and no
+        // return) to 1; 30 cm: (0.4 + 1) / 2 * 255 = 178.5, even-rounded to 178.
+        let q = |n: u8| (n as f64 / 255.0) as f32;
+        assert_eq!(View::depth_channel(280), q(128));
+        assert_eq!(View::depth_channel(200), 0.0);
+        assert_eq!(View::depth_channel(400), 1.0);
+        assert_eq!(View::depth_channel(0), 1.0);
+        assert_eq!(View::depth_channel(300), q(178));
+        let v = View::new(2, vec![0; 12]).unwrap();
+        assert!(v.clone().with_depth(vec![0; 3]).is_err());
+        assert_eq!(v.with_depth(vec![280; 4]).unwrap().depth_mm.unwrap().len(), 4);
     }
 
     #[test]

@@ -9,24 +9,32 @@ fn model_path() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/accuracy/accuracy.onnx")
 }
 
-/// A deterministic view: a red disc (a berry) with a bright bar (the strip) on dark leaves.
+/// A deterministic view: a red disc (a berry) with a bright bar (the strip) on dark leaves,
+/// and its depth (a dome 28 cm away on leaves at 40 cm; RGB models ignore it).
 fn view(shift: i32) -> View {
     let s = VIEW_SIDE as i32;
     let mut rgb = Vec::with_capacity((s * s * 3) as usize);
+    let mut depth = Vec::with_capacity((s * s) as usize);
     for y in 0..s {
         for x in 0..s {
             let (dx, dy) = (x - s / 2 - shift, y - s / 2);
+            let on_berry = dx * dx + dy * dy < 30 * 30;
             let px = if (dy.abs() < 3) && dx.abs() < 28 {
                 [230, 210, 190]
-            } else if dx * dx + dy * dy < 30 * 30 {
+            } else if on_berry {
                 [170, 25, 30]
             } else {
                 [30, 60 + ((x * 7 + y * 3) % 20) as u8, 25]
             };
             rgb.extend_from_slice(&px);
+            depth.push(if on_berry {
+                280 + ((dx * dx + dy * dy) / 60) as u16
+            } else {
+                400
+            });
         }
     }
-    View::new(VIEW_SIDE, rgb).unwrap()
+    View::new(VIEW_SIDE, rgb).unwrap().with_depth(depth).unwrap()
 }
 
 #[test]
@@ -93,6 +101,18 @@ fn bad_inputs_are_errors_and_the_model_keeps_working() {
         Err(ServoError::Model(_))
     ));
     assert!(model.predict(&view(0), &[[0.0, 0.0]]).is_ok());
+    if model.needs_depth() {
+        let mut no_depth = view(0);
+        no_depth.depth_mm = None;
+        assert!(matches!(
+            model.predict(&no_depth, &[[0.0, 0.0]]),
+            Err(ServoError::Model(m)) if m.contains("no depth")
+        ));
+        let mut short = view(0);
+        short.depth_mm = Some(vec![280; 10]);
+        assert!(model.predict(&short, &[[0.0, 0.0]]).is_err());
+        assert!(model.predict(&view(0), &[[0.0, 0.0]]).is_ok());
+    }
 }
 
 #[test]

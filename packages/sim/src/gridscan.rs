@@ -10,7 +10,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use image::{GrayImage, Luma, RgbImage};
+use image::{GrayImage, ImageBuffer, Luma, RgbImage};
 use nalgebra::{Point3, Vector3};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -33,6 +33,10 @@ pub struct GridConfig {
     pub erosion: u32,
     /// At most this many positions per berry (a random subset of the grid, seeded).
     pub max_positions: usize,
+    /// Sample from the mask dilated by this many pixels instead of eroded (0: the thesis's
+    /// eroded mask). Positions just off the berry teach the model where the accuracy falls,
+    /// which the displacements GBS and NGVS try reach.
+    pub margin: u32,
 }
 
 impl Default for GridConfig {
@@ -41,6 +45,7 @@ impl Default for GridConfig {
             lambda: 6,
             erosion: 4,
             max_positions: 80,
+            margin: 0,
         }
     }
 }
@@ -60,6 +65,9 @@ pub struct Position {
     pub lrf_a: Vec<f64>,
     pub lrf_b: f64,
     pub image: String,
+    /// The aligned depth of the same crop: 16-bit PNG, millimetres, 0 where nothing was hit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_image: Option<String>,
 }
 
 /// λ-spaced pixels of the berry's mask after a dilation then an erosion (thesis Fig. 4.16).
@@ -119,7 +127,16 @@ pub fn scan_world(
         // The widest region's pixel: where the camera at q0 sees the widest point.
         let w = camera0.inverse() * (base.inverse() * Point3::new(widest[0], widest[1], widest[2]));
         let (uw, vw) = (fy * w.x / w.z + cx, fy * w.y / w.z + cy);
-        let mut grid = grid_pixels(&mask, config.lambda, config.erosion);
+        let mut grid = if config.margin > 0 {
+            let grown = imageproc::morphology::dilate(
+                &mask,
+                imageproc::distance_transform::Norm::LInf,
+                config.margin.min(255) as u8,
+            );
+            grid_pixels(&grown, config.lambda, 0)
+        } else {
+            grid_pixels(&mask, config.lambda, config.erosion)
+        };
         if grid.len() > config.max_positions {
             // A seeded subset keeps data sets small without biasing the grid's shape.
             for i in 0..config.max_positions {
@@ -144,6 +161,16 @@ pub fn scan_world(
             sim.set_arm_positions(&q);
             let reading = sim.spectrometer_reading()?;
             let frame = sim.render()?;
+            let depth_mm: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(
+                frame.width as u32,
+                frame.height as u32,
+                frame
+                    .depth
+                    .iter()
+                    .map(|&z| camera::depth_m_to_mm(z, 0.0, f32::MAX))
+                    .collect(),
+            )
+            .expect("frame size");
             let rgb = RgbImage::from_raw(frame.width as u32, frame.height as u32, frame.rgb)
                 .expect("frame size");
             // Around the spectrometer's view: where the strip's axis meets the image at ρ.
@@ -160,6 +187,10 @@ pub fn scan_world(
             view_image
                 .save(images.join(&name))
                 .map_err(|e| SimError::Render(e.to_string()))?;
+            let depth_name = format!("s{}_b{:03}_{index:03}_depth.png", sim.world.seed, berry.id);
+            crop_centred(&depth_mm, cx, centre_v, VIEW_SIZE)
+                .save(images.join(&depth_name))
+                .map_err(|e| SimError::Render(e.to_string()))?;
             positions.push(Position {
                 world_seed: sim.world.seed,
                 berry: berry.id,
@@ -171,23 +202,30 @@ pub fn scan_world(
                 lrf_a: reading.lrf_a_ranges.clone(),
                 lrf_b: reading.lrf_b_range,
                 image: format!("images/{name}"),
+                depth_image: Some(format!("images/{depth_name}")),
             });
         }
     }
     Ok(positions)
 }
 
-fn crop_centred(rgb: &RgbImage, cx: f64, cy: f64, side: u32) -> RgbImage {
+/// The `side`×`side` crop centred on (cx, cy); outside the image reads zero.
+fn crop_centred<P: image::Pixel>(
+    img: &ImageBuffer<P, Vec<P::Subpixel>>,
+    cx: f64,
+    cy: f64,
+    side: u32,
+) -> ImageBuffer<P, Vec<P::Subpixel>> {
     let x0 = (cx - side as f64 / 2.0).round() as i64;
     let y0 = (cy - side as f64 / 2.0).round() as i64;
-    RgbImage::from_fn(side, side, |x, y| {
+    let mut out = ImageBuffer::new(side, side);
+    for (x, y, px) in out.enumerate_pixels_mut() {
         let (sx, sy) = (x0 + x as i64, y0 + y as i64);
-        if sx >= 0 && sy >= 0 && (sx as u32) < rgb.width() && (sy as u32) < rgb.height() {
-            *rgb.get_pixel(sx as u32, sy as u32)
-        } else {
-            image::Rgb([0, 0, 0])
+        if sx >= 0 && sy >= 0 && (sx as u32) < img.width() && (sy as u32) < img.height() {
+            *px = *img.get_pixel(sx as u32, sy as u32);
         }
-    })
+    }
+    out
 }
 
 /// Algorithm 2: `count` pairs (I1, d, Acc2) from positions of the same berry closer than 0.5 cm,
@@ -230,7 +268,7 @@ pub fn pairs(positions: &[Position], count: usize, rng: &mut StdRng) -> [String;
         let _ = writeln!(
             out[split],
             "{}",
-            serde_json::json!({"image1": a.image, "dx": b.dx - a.dx, "dy": b.dy - a.dy, "accuracy2": b.accuracy, "world_seed": key.0, "berry": key.1})
+            serde_json::json!({"image1": a.image, "depth1": a.depth_image, "dx": b.dx - a.dx, "dy": b.dy - a.dy, "accuracy2": b.accuracy, "world_seed": key.0, "berry": key.1})
         );
     }
     out

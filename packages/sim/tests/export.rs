@@ -172,6 +172,62 @@ fn grid_scan_starts_at_the_widest_region_and_pairs_stay_within_half_a_centimetre
         let d = (p["dx"].as_f64().unwrap().powi(2) + p["dy"].as_f64().unwrap().powi(2)).sqrt();
         assert!(d < PAIR_RADIUS, "pair displacement {d}");
         assert!(out.join(p["image1"].as_str().unwrap()).exists());
+        assert!(out.join(p["depth1"].as_str().unwrap()).exists());
     }
+    // The depth crop beside each view: 16-bit millimetres, and at the widest region the aim
+    // (the crop's centre) lies on the berry's surface, ρ = 28 cm from the camera.
+    let mut centre_mm: Vec<u16> = lines
+        .iter()
+        .filter(|p| p["index"] == 0)
+        .map(|p| {
+            let d = image::open(out.join(p["depth_image"].as_str().unwrap()))
+                .unwrap()
+                .to_luma16();
+            assert_eq!(d.dimensions(), (96, 96));
+            d.get_pixel(48, 48)[0]
+        })
+        .collect();
+    centre_mm.sort_unstable();
+    let median = centre_mm[centre_mm.len() / 2];
+    assert!(
+        (265..=295).contains(&median),
+        "median depth at the aim {median} mm of {centre_mm:?}"
+    );
     let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn grid_margin_reaches_off_the_berry() {
+    use sim::gridscan::{GridConfig, export_grid};
+    let read = |margin: u32| {
+        let out = std::env::temp_dir().join(format!(
+            "sim_grid_margin_test_{}_{margin}",
+            std::process::id()
+        ));
+        let config = GridConfig {
+            max_positions: 400,
+            margin,
+            ..Default::default()
+        };
+        export_grid(&out, 5, 1, &WorldParams::default(), &config, 10, &|_| {}).unwrap();
+        let lines: Vec<serde_json::Value> = std::fs::read_to_string(out.join("positions.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        let _ = std::fs::remove_dir_all(&out);
+        let low = lines
+            .iter()
+            .filter(|p| p["accuracy"].as_f64().unwrap() < 0.5)
+            .count();
+        (lines.len(), low)
+    };
+    let (inside, inside_low) = read(0);
+    let (wider, wider_low) = read(10);
+    // Dilating instead of eroding adds positions, and those off the fruit read badly.
+    assert!(wider > inside, "{wider} positions with the margin, {inside} without");
+    assert!(
+        wider_low > inside_low,
+        "poor readings: {wider_low} with the margin, {inside_low} without"
+    );
 }

@@ -17,18 +17,23 @@ const ORT_LIBRARY: &str = "onnxruntime/capi/libonnxruntime.so.1.31.1";
 const MUJOCO_WHEEL: &str = "mujoco==3.17.0";
 const MUJOCO_LIBRARY: &str = "mujoco/libmujoco.so.3.17.0";
 
-/// Debian packages: Fast DDS for the rmw_fastrtps interop peer, EGL/Mesa for headless MuJoCo.
-const DEBIAN_PACKAGES: &[&str] = &[
+/// Debian packages the stack runs on: EGL/Mesa for headless MuJoCo.
+const RUNTIME_PACKAGES: &[&str] = &[
+    "libegl1",
+    "libegl-mesa0",
+    "libgl1-mesa-dri",
+    // Text in the evaluation figures and the demo report (plotters renders DejaVu Sans).
+    "fonts-dejavu-core",
+];
+
+/// Debian packages only the tests need: Fast DDS for the rmw_fastrtps interop peer (fastddsgen
+/// brings a Java runtime, the biggest part of a fresh set-up, which the demo does without).
+const TEST_PACKAGES: &[&str] = &[
     "libfastrtps-dev",
     "libfastcdr-dev",
     "libfoonathan-memory-dev",
     "fastddsgen",
     "cmake",
-    "libegl1",
-    // Text in the evaluation figures (plotters renders DejaVu Sans).
-    "fonts-dejavu-core",
-    "libegl-mesa0",
-    "libgl1-mesa-dri",
 ];
 
 #[derive(Parser)]
@@ -101,11 +106,19 @@ fn is_root() -> bool {
         .unwrap_or(false)
 }
 
+/// What the nodes need to build and run: the demo's set-up.
+fn setup_runtime() -> Result<()> {
+    let root = root();
+    debian_packages(RUNTIME_PACKAGES)?;
+    native_library(&root, ONNXRUNTIME_WHEEL, ORT_LIBRARY, "onnxruntime")?;
+    native_library(&root, MUJOCO_WHEEL, MUJOCO_LIBRARY, "mujoco")
+}
+
+/// Everything: the runtime plus the independent peers the tests and benches check against.
 fn setup() -> Result<()> {
     let root = root();
-    debian_packages()?;
-    native_library(&root, ONNXRUNTIME_WHEEL, ORT_LIBRARY, "onnxruntime")?;
-    native_library(&root, MUJOCO_WHEEL, MUJOCO_LIBRARY, "mujoco")?;
+    setup_runtime()?;
+    debian_packages(TEST_PACKAGES)?;
     python_venv(&root)?;
     let peer = root.join("tests/interop/fastdds_peer/build.sh");
     if peer.exists() {
@@ -114,8 +127,8 @@ fn setup() -> Result<()> {
     Ok(())
 }
 
-fn debian_packages() -> Result<()> {
-    let missing: Vec<&str> = DEBIAN_PACKAGES
+fn debian_packages(packages: &[&str]) -> Result<()> {
+    let missing: Vec<&str> = packages
         .iter()
         .copied()
         .filter(|p| {
@@ -322,7 +335,7 @@ fn interrupt(child: &mut std::process::Child, what: &str, timeout: std::time::Du
 fn demo(method: &str) -> Result<()> {
     let started = std::time::Instant::now();
     let root = root();
-    setup()?;
+    setup_runtime()?;
     // The debug profile: what `cargo xtask test` builds, with dependencies and the per-pixel
     // crates optimised (root Cargo.toml), so a tested tree builds nothing more.
     run(cargo(&root).args([

@@ -383,7 +383,14 @@ fn model_rmse(
         let img = image::open(&image_path)
             .with_context(|| format!("reading {}", image_path.display()))?
             .to_rgb8();
-        let view = View::new(img.width(), img.into_raw())?;
+        let mut view = View::new(img.width(), img.into_raw())?;
+        if let Some(depth) = v["depth1"].as_str() {
+            let depth_path = grid.join(depth);
+            let d = image::open(&depth_path)
+                .with_context(|| format!("reading {}", depth_path.display()))?
+                .to_luma16();
+            view = view.with_depth(d.into_raw())?;
+        }
         let p = model.predict(&view, &[[field("dx")?, field("dy")?]])?;
         se += (p[0].accuracy - field("accuracy2")?).powi(2);
         n += 1;

@@ -176,7 +176,20 @@ impl SimRobot {
                 point: [p.x, p.y, p.z],
             });
         }
-        let view = View::crop(&frame.rgb, w as u32, h as u32, self.centre, VIEW_SIDE)?;
+        // The aligned depth as the topic carries it (16UC1 mm, 0 = no return).
+        let depth_mm: Vec<u16> = frame
+            .depth
+            .iter()
+            .map(|&z| camera::depth_m_to_mm(z, 0.0, f32::MAX))
+            .collect();
+        let view = View::crop(&frame.rgb, w as u32, h as u32, self.centre, VIEW_SIDE)?
+            .with_depth(View::crop_depth(
+                &depth_mm,
+                w as u32,
+                h as u32,
+                self.centre,
+                VIEW_SIDE,
+            )?)?;
         self.last_frame = Some(frame);
         Ok((out, view))
     }

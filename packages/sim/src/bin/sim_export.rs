@@ -33,6 +33,9 @@ struct Cli {
     /// Grid spacing λ, pixels.
     #[arg(long, default_value_t = 6)]
     lambda: u32,
+    /// Grid positions from the mask dilated by this many pixels (0: the thesis's eroded mask).
+    #[arg(long, default_value_t = 0)]
+    grid_margin: u32,
     /// At most this many grid positions per berry.
     #[arg(long, default_value_t = 80)]
     positions_per_berry: usize,
@@ -82,6 +85,7 @@ fn main() -> anyhow::Result<()> {
         let grid = sim::gridscan::GridConfig {
             lambda: cli.lambda,
             max_positions: cli.positions_per_berry,
+            margin: cli.grid_margin,
             ..Default::default()
         };
         let spinner = indicatif::ProgressBar::new_spinner();
