@@ -440,7 +440,10 @@ impl Io {
         let decoded = match camera::decode_image(depth) {
             Ok(d) if d.depth_m().is_some() => d,
             Ok(d) => {
-                tracing::warn!("depth encoding {}: a view without depth", d.encoding.as_ros());
+                tracing::warn!(
+                    "depth encoding {}: a view without depth",
+                    d.encoding.as_ros()
+                );
                 return Some(view);
             }
             Err(e) => {

@@ -13,7 +13,9 @@ fn main() {
         .join("../../models/accuracy/accuracy.onnx");
     let side = VIEW_SIDE as usize;
     let rgb: Vec<u8> = (0..side * side * 3).map(|i| (i * 31 % 251) as u8).collect();
-    let depth: Vec<u16> = (0..side * side).map(|i| 260 + (i * 7 % 60) as u16).collect();
+    let depth: Vec<u16> = (0..side * side)
+        .map(|i| 260 + (i * 7 % 60) as u16)
+        .collect();
     let view = View::new(VIEW_SIDE, rgb)
         .and_then(|v| v.with_depth(depth))
         .expect("view");

@@ -186,7 +186,10 @@ mod tests {
         let depth: Vec<u16> = (0..12).map(|i| 270 + i as u16).collect();
         let d = View::crop_depth(&depth, 4, 3, (2.0, 1.5), 2).unwrap();
         assert_eq!(d, [275, 276, 279, 280]);
-        assert_eq!(View::crop_depth(&depth, 4, 3, (0.0, 0.0), 2).unwrap(), [0, 0, 0, 270]);
+        assert_eq!(
+            View::crop_depth(&depth, 4, 3, (0.0, 0.0), 2).unwrap(),
+            [0, 0, 0, 270]
+        );
         assert!(View::crop_depth(&depth[..5], 4, 3, (1.0, 1.0), 2).is_err());
         // rho itself sits mid-range; 23 cm and nearer clip to 0, 33 cm and beyond (and no
         // return) to 1; 30 cm: (0.4 + 1) / 2 * 255 = 178.5, even-rounded to 178.
@@ -198,7 +201,10 @@ mod tests {
         assert_eq!(View::depth_channel(300), q(178));
         let v = View::new(2, vec![0; 12]).unwrap();
         assert!(v.clone().with_depth(vec![0; 3]).is_err());
-        assert_eq!(v.with_depth(vec![280; 4]).unwrap().depth_mm.unwrap().len(), 4);
+        assert_eq!(
+            v.with_depth(vec![280; 4]).unwrap().depth_mm.unwrap().len(),
+            4
+        );
     }
 
     #[test]

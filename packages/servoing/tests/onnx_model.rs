@@ -34,7 +34,10 @@ fn view(shift: i32) -> View {
             });
         }
     }
-    View::new(VIEW_SIDE, rgb).unwrap().with_depth(depth).unwrap()
+    View::new(VIEW_SIDE, rgb)
+        .unwrap()
+        .with_depth(depth)
+        .unwrap()
 }
 
 #[test]

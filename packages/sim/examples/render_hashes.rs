@@ -1,6 +1,8 @@
 //! Renderer output check: FNV-1a hashes of RGB, depth bits and geom ids for a few worlds and
 //! views, and a byte-for-byte comparison with a verbatim copy of the original (pre-optimisation)
-//! renderer, so optimisations of `sim::render` are shown not to change any frame.
+//! renderer, so optimisations of `sim::render` are shown not to change any frame. The one
+//! intended difference: floor pixels read -1 (background) in the geom ids, the segmentation
+//! pass leaving planes out (or, where a geom touching the floor tied it in depth, that geom).
 //! `cargo run --release -p sim --example render_hashes`
 use mujoco_rs::mujoco_c::mjtRndFlag;
 use mujoco_rs::prelude::*;
@@ -39,18 +41,54 @@ fn main() {
             let mut r = reference::Renderer::new(&model, 640, 480);
             (0..2).map(|cam| r.render(&mut data, cam)).collect()
         };
+        // SAFETY: geom_type holds ngeom entries.
+        let plane: Vec<bool> = unsafe {
+            std::slice::from_raw_parts(model.ffi().geom_type, model.ffi().ngeom as usize)
+        }
+        .iter()
+        .map(|&t| t == mujoco_rs::mujoco_c::mjtGeom::mjGEOM_PLANE as i32)
+        .collect();
         let mut r = Renderer::new(&model, 640, 480).expect("renderer");
         for (cam, want) in reference.iter().enumerate() {
             // Twice: buffers kept between frames must not leak into the next.
             for _ in 0..2 {
                 let got = r.render(&mut data, cam).expect("render");
                 let (hr, hd, hg) = hashes(&got);
-                let same = got == *want
+                // Floor pixels: background now, or (where a geom touches the floor and tied it
+                // in depth) that geom.
+                let floor = |w: i32| w >= 0 && plane[w as usize];
+                let geom_same = got
+                    .geom
+                    .iter()
+                    .zip(&want.geom)
+                    .all(|(&g, &w)| g == w || floor(w));
+                let same = got.rgb == want.rgb
+                    && geom_same
                     && got
                         .depth
                         .iter()
                         .zip(&want.depth)
                         .all(|(a, b)| a.to_bits() == b.to_bits());
+                if !same {
+                    let diff = |a: &[u8], b: &[u8]| a.iter().zip(b).filter(|(x, y)| x != y).count();
+                    let geom_diff: Vec<(i32, i32)> = got
+                        .geom
+                        .iter()
+                        .zip(&want.geom)
+                        .filter(|(g, w)| g != w && !floor(**w))
+                        .map(|(g, w)| (*g, *w))
+                        .take(5)
+                        .collect();
+                    println!(
+                        "  rgb bytes differing {}, depth values differing {}, geom examples (got, reference) {geom_diff:?}",
+                        diff(&got.rgb, &want.rgb),
+                        got.depth
+                            .iter()
+                            .zip(&want.depth)
+                            .filter(|(a, b)| a.to_bits() != b.to_bits())
+                            .count()
+                    );
+                }
                 println!(
                     "seed {seed} camera {cam}: rgb {hr:016x} depth {hd:016x} geom {hg:016x} {}",
                     if same { "== reference" } else { "DIFFERS" }

@@ -7,7 +7,7 @@
 
 use std::time::{Duration, Instant};
 
-use mujoco_rs::mujoco_c::{mjr_finish, mjtObj, mjtRndFlag};
+use mujoco_rs::mujoco_c::{mjr_finish, mjtGeom, mjtObj, mjtRndFlag};
 use mujoco_rs::prelude::*;
 use mujoco_rs::renderer::MjRenderer;
 use mujoco_rs::wrappers::mj_model::traits::ModelType;
@@ -23,7 +23,7 @@ pub struct Frame {
     pub rgb: Vec<u8>,
     /// Distance along the optical axis in metres (z-depth, what a depth camera reports).
     pub depth: Vec<f32>,
-    /// Model geom id per pixel, -1 for background.
+    /// Model geom id per pixel, -1 for background (the sky and the floor).
     pub geom: Vec<i32>,
 }
 
@@ -145,6 +145,7 @@ impl Renderer {
                 });
         }
         times.lookup += t.elapsed();
+        front_to_back(&mut self.scene);
         let t = Instant::now();
         self.scene.render(&viewport, &self.context);
         // SAFETY: plain glFinish on the current context.
@@ -217,6 +218,27 @@ impl Renderer {
     }
 }
 
+/// Opaque geoms nearest first and planes last, so the depth test rejects hidden fragments
+/// before they are shaded (a software rasteriser pays for every shaded fragment). MuJoCo
+/// draws transparent geoms in a pass of their own, sorted by itself, so their order is kept.
+fn front_to_back(scene: &mut MjvScene) {
+    // SAFETY: the first ngeom entries of the scene's geom buffer are initialised geoms.
+    let geoms = unsafe {
+        let s = scene.ffi_mut();
+        std::slice::from_raw_parts_mut(s.geoms, s.ngeom.max(0) as usize)
+    };
+    let key = |g: &mujoco_rs::mujoco_c::mjvGeom| {
+        (
+            g.type_ == mjtGeom::mjGEOM_PLANE as i32,
+            if g.transparent != 0 { 0.0 } else { g.camdist },
+        )
+    };
+    geoms.sort_by(|a, b| {
+        let (ka, kb) = (key(a), key(b));
+        ka.0.cmp(&kb.0).then(ka.1.total_cmp(&kb.1))
+    });
+}
+
 /// The segmentation pass draws the same geoms as the plain one: copy them instead of a second
 /// `mjv_updateScene`. False (nothing copied) where the scene has skins or flexes, whose
 /// vertex buffers this does not copy.
@@ -229,8 +251,19 @@ fn copy_scene(from: &MjvScene, to: &mut MjvScene) -> bool {
         if t.maxgeom < f.ngeom || f.nskin != 0 || f.nflex != 0 {
             return false;
         }
-        std::ptr::copy_nonoverlapping(f.geoms, t.geoms, f.ngeom as usize);
-        t.ngeom = f.ngeom;
+        // Planes (the floor) stay out of the segmentation pass: nothing stands behind them,
+        // so leaving them out only turns their pixels into background, and the floor's fill
+        // is the pass's largest cost on a software rasteriser. Each geom keeps its `segid`
+        // (its index in the plain scene), so the colour ids and the lookup table still agree.
+        let mut n = 0;
+        for i in 0..f.ngeom as usize {
+            let g = &*f.geoms.add(i);
+            if g.type_ != mjtGeom::mjGEOM_PLANE as i32 {
+                std::ptr::copy_nonoverlapping(g, t.geoms.add(n), 1);
+                n += 1;
+            }
+        }
+        t.ngeom = n as i32;
         t.nlight = f.nlight;
         t.lights = f.lights.clone();
         t.camera = f.camera.clone();

@@ -204,8 +204,10 @@ fn grid_margin_reaches_off_the_berry() {
             "sim_grid_margin_test_{}_{margin}",
             std::process::id()
         ));
+        // A coarse grid and no cap: every position of the (dilated or eroded) mask, few of them.
         let config = GridConfig {
-            max_positions: 400,
+            lambda: 16,
+            max_positions: usize::MAX,
             margin,
             ..Default::default()
         };
@@ -225,7 +227,10 @@ fn grid_margin_reaches_off_the_berry() {
     let (inside, inside_low) = read(0);
     let (wider, wider_low) = read(10);
     // Dilating instead of eroding adds positions, and those off the fruit read badly.
-    assert!(wider > inside, "{wider} positions with the margin, {inside} without");
+    assert!(
+        wider > inside,
+        "{wider} positions with the margin, {inside} without"
+    );
     assert!(
         wider_low > inside_low,
         "poor readings: {wider_low} with the margin, {inside_low} without"

@@ -182,14 +182,9 @@ impl SimRobot {
             .iter()
             .map(|&z| camera::depth_m_to_mm(z, 0.0, f32::MAX))
             .collect();
-        let view = View::crop(&frame.rgb, w as u32, h as u32, self.centre, VIEW_SIDE)?
-            .with_depth(View::crop_depth(
-                &depth_mm,
-                w as u32,
-                h as u32,
-                self.centre,
-                VIEW_SIDE,
-            )?)?;
+        let view = View::crop(&frame.rgb, w as u32, h as u32, self.centre, VIEW_SIDE)?.with_depth(
+            View::crop_depth(&depth_mm, w as u32, h as u32, self.centre, VIEW_SIDE)?,
+        )?;
         self.last_frame = Some(frame);
         Ok((out, view))
     }
