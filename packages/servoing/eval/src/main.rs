@@ -49,6 +49,10 @@ struct Cli {
     /// A grid-scan data set folder (sim_export --grid) whose pairs_test.jsonl gives Table 6.5.
     #[arg(long)]
     grid_data: Option<PathBuf>,
+    /// Table 6.5 on every pair of --grid-data (train, val and test files), for an export of
+    /// worlds the model never saw, instead of its test split only.
+    #[arg(long)]
+    grid_all_pairs: bool,
     /// Where the figures and servo_eval.json go.
     #[arg(long, default_value = "packages/servoing/docs")]
     out: PathBuf,
@@ -106,6 +110,9 @@ struct Sample {
     pbvs_steps: usize,
     pbvs_converged: bool,
     gbs_offset: [f64; 2],
+    /// GBS's best predicted accuracy over its grid minus the prediction for staying: with
+    /// `baseline` and `gbs_thesis`, what any `--gbs-min-gain` would have given.
+    gbs_predicted_gain: f64,
     ngvs_offset: [f64; 2],
     ngvs_iterations: usize,
     ngvs_stop: String,
@@ -218,7 +225,7 @@ fn run_world(
         let (q0, c0) = (robot.joints(), robot.camera0());
         let frame0 = robot.last_frame.clone();
 
-        let (gbs_acc, gbs_offset, gbs_error, gbs_thesis) =
+        let (gbs_acc, gbs_offset, gbs_error, gbs_thesis, gbs_predicted_gain) =
             match gbs(&mut robot, model, &gbs_config, &mut go_on) {
                 Ok(o) => {
                     let acc = robot.accuracy()?;
@@ -233,11 +240,12 @@ fn run_world(
                         Some(_) => robot.accuracy()?,
                         None => acc,
                     };
-                    (acc, o.offset, None, thesis)
+                    let gain = ranked.first().map_or(f64::NAN, |b| b.1 - o.stay);
+                    (acc, o.offset, None, thesis, gain)
                 }
                 Err(e) => {
                     let acc = robot.accuracy()?;
-                    (acc, [0.0, 0.0], Some(e.to_string()), acc)
+                    (acc, [0.0, 0.0], Some(e.to_string()), acc, f64::NAN)
                 }
             };
         robot.restore(q0, c0);
@@ -300,6 +308,7 @@ fn run_world(
             pbvs_steps: outcome.steps,
             pbvs_converged: outcome.converged,
             gbs_offset,
+            gbs_predicted_gain,
             ngvs_offset: ngvs_out.as_ref().map_or([0.0, 0.0], |o| o.offset),
             ngvs_iterations: ngvs_out.as_ref().map_or(0, |o| o.visits.len()),
             ngvs_stop: ngvs_out
@@ -361,14 +370,25 @@ fn gt_scan(robot: &mut SimRobot, step: f64) -> anyhow::Result<Vec<([f64; 3], f64
     Ok(out)
 }
 
-/// Table 6.5: RMSE of the model on the data set's held-out (test-split) pairs, through ort.
+/// Table 6.5: RMSE of the model on the data set's held-out (test-split) pairs, or on all its
+/// pairs, through ort.
 fn model_rmse(
     model: &mut dyn AccuracyModel,
     grid: &std::path::Path,
+    all_pairs: bool,
 ) -> anyhow::Result<(f64, usize, usize)> {
-    let path = grid.join("pairs_test.jsonl");
-    let text =
-        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let splits: &[&str] = if all_pairs {
+        &["train", "val", "test"]
+    } else {
+        &["test"]
+    };
+    let mut text = String::new();
+    for split in splits {
+        let path = grid.join(format!("pairs_{split}.jsonl"));
+        text += &std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+    }
+    let path = grid.join(format!("pairs_{}.jsonl", splits.join("+")));
     let mut se = 0.0;
     let mut n = 0;
     let mut berries = std::collections::BTreeSet::new();
@@ -435,7 +455,7 @@ fn main() -> anyhow::Result<()> {
 
     let mut model = OnnxAccuracyModel::load(&cli.model, 2).context("loading the accuracy model")?;
     let table65 = match &cli.grid_data {
-        Some(g) => Some(model_rmse(&mut model, g)?),
+        Some(g) => Some(model_rmse(&mut model, g, cli.grid_all_pairs)?),
         None => None,
     };
 
