@@ -25,7 +25,9 @@ pub struct GbsConfig {
     /// Move only when the best displacement's predicted accuracy beats the prediction for
     /// staying (d = 0) by this much. The thesis always moves (-1: accuracies lie in [0, 1]);
     /// a margin near the model's error keeps a good PBVS pose instead of trading it for an
-    /// overrated grid point.
+    /// overrated grid point. The default 0.1 was chosen on validation worlds (servo_eval
+    /// --seed 7, 300 berries, GBS minus baseline: always moving −0.032, 0.05 −0.006, 0.08
+    /// +0.001, 0.1 +0.002); the model's error (RMSE ~0.1) is as large as the gains it predicts.
     pub min_gain: f64,
 }
 
@@ -37,7 +39,7 @@ impl Default for GbsConfig {
             half_y: 0.012,
             nx: 16,
             ny: 20,
-            min_gain: 0.05,
+            min_gain: 0.1,
         }
     }
 }

@@ -1,5 +1,6 @@
-//! The committed accuracy model through ONNX Runtime: the gradient output against finite
-//! differences of the accuracy output, shapes, and clear errors for bad models and inputs.
+//! The committed accuracy models (RGB, the default, and RGB-D) through ONNX Runtime: the
+//! gradient output against finite differences of the accuracy output, shapes, and clear errors
+//! for bad models and inputs.
 
 use std::path::PathBuf;
 
@@ -7,6 +8,18 @@ use servoing::{AccuracyModel, OnnxAccuracyModel, ServoError, VIEW_SIDE, View};
 
 fn model_path() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/accuracy/accuracy.onnx")
+}
+
+/// Both committed models: (path, takes depth).
+fn models() -> [(PathBuf, bool); 2] {
+    [
+        (model_path(), false),
+        (
+            PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("../../models/accuracy/accuracy_rgbd.onnx"),
+            true,
+        ),
+    ]
 }
 
 /// A deterministic view: a red disc (a berry) with a bright bar (the strip) on dark leaves,
@@ -42,8 +55,15 @@ fn view(shift: i32) -> View {
 
 #[test]
 fn gradient_matches_finite_differences() {
-    let mut model = OnnxAccuracyModel::load(model_path(), 1).unwrap();
+    for (path, depth) in models() {
+        gradient_matches_finite_differences_of(path, depth);
+    }
+}
+
+fn gradient_matches_finite_differences_of(path: PathBuf, depth: bool) {
+    let mut model = OnnxAccuracyModel::load(&path, 1).unwrap();
     assert_eq!(model.side(), VIEW_SIDE);
+    assert_eq!(model.needs_depth(), depth, "{}", path.display());
     let h = 1e-4; // metres (0.01 cm in the graph's unit): float32 resolves it well
     let mut checked = 0;
     let mut largest: f64 = 0.0;
@@ -79,7 +99,13 @@ fn gradient_matches_finite_differences() {
 
 #[test]
 fn batches_agree_with_single_predictions() {
-    let mut model = OnnxAccuracyModel::load(model_path(), 1).unwrap();
+    for (path, _) in models() {
+        batches_agree_with_single_predictions_of(path);
+    }
+}
+
+fn batches_agree_with_single_predictions_of(path: PathBuf) {
+    let mut model = OnnxAccuracyModel::load(path, 1).unwrap();
     let v = view(3);
     let ds = [[0.0, 0.0], [0.01, 0.0], [0.0, -0.02], [-0.03, 0.035]];
     let batch = model.predict(&v, &ds).unwrap();
@@ -94,7 +120,13 @@ fn batches_agree_with_single_predictions() {
 
 #[test]
 fn bad_inputs_are_errors_and_the_model_keeps_working() {
-    let mut model = OnnxAccuracyModel::load(model_path(), 1).unwrap();
+    for (path, _) in models() {
+        bad_inputs_are_errors_and_the_model_keeps_working_of(path);
+    }
+}
+
+fn bad_inputs_are_errors_and_the_model_keeps_working_of(path: PathBuf) {
+    let mut model = OnnxAccuracyModel::load(path, 1).unwrap();
     let small = View::new(8, vec![0; 8 * 8 * 3]).unwrap();
     assert!(
         matches!(model.predict(&small, &[[0.0, 0.0]]), Err(ServoError::Model(m)) if m.contains("96"))
