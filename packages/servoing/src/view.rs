@@ -72,36 +72,16 @@ impl View {
         centre: (f64, f64),
         side: u32,
     ) -> Result<Vec<u16>> {
-        let (w, h) = (width as usize, height as usize);
-        if depth_mm.len() != w * h {
-            return Err(ServoError::Robot(format!(
-                "depth image {width}x{height} needs {} values, got {}",
-                w * h,
-                depth_mm.len()
-            )));
-        }
-        if !(centre.0.is_finite() && centre.1.is_finite()) {
-            return Err(ServoError::Robot(format!(
-                "crop centre {centre:?} is not finite"
-            )));
-        }
-        let x0 = (centre.0 - side as f64 / 2.0).round() as i64;
-        let y0 = (centre.1 - side as f64 / 2.0).round() as i64;
-        let mut out = vec![0u16; side as usize * side as usize];
-        for y in 0..side as i64 {
-            let sy = y0 + y;
-            if sy < 0 || sy >= h as i64 {
-                continue;
-            }
-            for x in 0..side as i64 {
-                let sx = x0 + x;
-                if sx >= 0 && sx < w as i64 {
-                    out[y as usize * side as usize + x as usize] =
-                        depth_mm[sy as usize * w + sx as usize];
-                }
-            }
-        }
-        Ok(out)
+        crop_pixels(
+            depth_mm,
+            1,
+            width,
+            height,
+            centre,
+            side,
+            "depth image",
+            "values",
+        )
     }
 
     /// The `side`×`side` crop of a `width`×`height` RGB8 image centred on pixel `centre`
@@ -113,39 +93,65 @@ impl View {
         centre: (f64, f64),
         side: u32,
     ) -> Result<View> {
-        let (w, h) = (width as usize, height as usize);
-        if rgb.len() != w * h * 3 {
-            return Err(ServoError::Robot(format!(
-                "colour image {width}x{height} needs {} RGB bytes, got {}",
-                w * h * 3,
-                rgb.len()
-            )));
-        }
-        if !(centre.0.is_finite() && centre.1.is_finite()) {
-            return Err(ServoError::Robot(format!(
-                "crop centre {centre:?} is not finite"
-            )));
-        }
-        let x0 = (centre.0 - side as f64 / 2.0).round() as i64;
-        let y0 = (centre.1 - side as f64 / 2.0).round() as i64;
-        let mut out = vec![0u8; side as usize * side as usize * 3];
-        for y in 0..side as i64 {
-            let sy = y0 + y;
-            if sy < 0 || sy >= h as i64 {
-                continue;
-            }
-            for x in 0..side as i64 {
-                let sx = x0 + x;
-                if sx < 0 || sx >= w as i64 {
-                    continue;
-                }
-                let s = (sy as usize * w + sx as usize) * 3;
-                let d = (y as usize * side as usize + x as usize) * 3;
-                out[d..d + 3].copy_from_slice(&rgb[s..s + 3]);
-            }
-        }
+        let out = crop_pixels(
+            rgb,
+            3,
+            width,
+            height,
+            centre,
+            side,
+            "colour image",
+            "RGB bytes",
+        )?;
         View::new(side, out)
     }
+}
+
+/// The crop both kinds of view share: `channels` values per pixel, zero outside the image.
+#[allow(clippy::too_many_arguments)]
+fn crop_pixels<T: Copy + Default>(
+    src: &[T],
+    channels: usize,
+    width: u32,
+    height: u32,
+    centre: (f64, f64),
+    side: u32,
+    what: &str,
+    unit: &str,
+) -> Result<Vec<T>> {
+    let (w, h) = (width as usize, height as usize);
+    if src.len() != w * h * channels {
+        return Err(ServoError::Robot(format!(
+            "{what} {width}x{height} needs {} {unit}, got {}",
+            w * h * channels,
+            src.len()
+        )));
+    }
+    if !(centre.0.is_finite() && centre.1.is_finite()) {
+        return Err(ServoError::Robot(format!(
+            "crop centre {centre:?} is not finite"
+        )));
+    }
+    let x0 = (centre.0 - side as f64 / 2.0).round() as i64;
+    let y0 = (centre.1 - side as f64 / 2.0).round() as i64;
+    let side = side as usize;
+    let mut out = vec![T::default(); side * side * channels];
+    for y in 0..side as i64 {
+        let sy = y0 + y;
+        if sy < 0 || sy >= h as i64 {
+            continue;
+        }
+        for x in 0..side as i64 {
+            let sx = x0 + x;
+            if sx < 0 || sx >= w as i64 {
+                continue;
+            }
+            let s = (sy as usize * w + sx as usize) * channels;
+            let d = (y as usize * side + x as usize) * channels;
+            out[d..d + channels].copy_from_slice(&src[s..s + channels]);
+        }
+    }
+    Ok(out)
 }
 
 /// Pixel the crop centres on: where the strip of light's axis meets the image plane at `rho`.
