@@ -158,6 +158,20 @@ impl NodeParams for Params {
 }
 
 /// When the next sensor messages are due (sim time) and where real-time pacing counts from.
+/// The next time a sensor of `rate_hz` is due after firing at `now` for `due`: one period
+/// after `due`, not after `now`, so the 10 ms control tick does not stretch the period (30 Hz
+/// used to come out as 25 Hz: every 4th tick); after a stall longer than a period it restarts
+/// from `now` instead of bursting to catch up.
+fn next_due(due: f64, now: f64, rate_hz: f64) -> f64 {
+    let period = 1.0 / rate_hz;
+    let next = due + period;
+    if next + period < now {
+        now + period
+    } else {
+        next
+    }
+}
+
 struct Schedule {
     next_camera: f64,
     next_joints: f64,
@@ -229,6 +243,33 @@ impl Load {
 
 /// Control tick: trajectory setpoints update and `/clock` advance at this period.
 const TICK: f64 = 0.01;
+
+#[cfg(test)]
+mod schedule_tests {
+    use super::*;
+
+    #[test]
+    fn sensors_keep_their_rate_on_the_control_tick() {
+        for rate in [30.0, 15.0, 50.0, 7.0] {
+            let (mut due, mut fired) = (0.0, 0);
+            for tick in 0..1000 {
+                let now = tick as f64 * TICK;
+                if now >= due {
+                    due = next_due(due, now, rate);
+                    fired += 1;
+                }
+            }
+            // 10 s of sim time.
+            let want = (10.0 * rate) as i64;
+            assert!(
+                (fired as i64 - want).abs() <= 1,
+                "{rate} Hz fired {fired} times in 10 s"
+            );
+        }
+        // After a stall the schedule restarts instead of bursting.
+        assert_eq!(next_due(0.0, 5.0, 30.0), 5.0 + 1.0 / 30.0);
+    }
+}
 
 struct Publishers {
     color: node_runtime::Publisher<Image>,
@@ -336,11 +377,12 @@ fn main() -> anyhow::Result<()> {
     let (camera_jobs, jobs) = std::sync::mpsc::sync_channel::<messages::CameraJob>(1);
     let image_thread = {
         let p = Arc::clone(&p);
+        let mut image_rng = StdRng::seed_from_u64(params.seed as u64 ^ 0x1a6e_5eed);
         std::thread::Builder::new()
             .name("images".into())
             .spawn(move || {
                 for job in jobs {
-                    messages::images(&p, job);
+                    messages::images(&p, job, &mut image_rng);
                 }
             })?
     };
@@ -478,7 +520,7 @@ fn main() -> anyhow::Result<()> {
         );
 
         if now >= schedule.next_joints {
-            schedule.next_joints = now + 1.0 / params.joint_state_rate_hz;
+            schedule.next_joints = next_due(schedule.next_joints, now, params.joint_state_rate_hz);
             publish(
                 &p.joint_states,
                 messages::joint_state(&sim, &stamp),
@@ -487,7 +529,8 @@ fn main() -> anyhow::Result<()> {
             publish(&p.tf, messages::transforms(&sim, &stamp), "/tf");
         }
         if now >= schedule.next_reading {
-            schedule.next_reading = now + 1.0 / params.spectrometer_rate_hz;
+            schedule.next_reading =
+                next_due(schedule.next_reading, now, params.spectrometer_rate_hz);
             match sim.spectrometer_reading() {
                 Ok(reading) => {
                     let (msg, scan, range) =
@@ -500,22 +543,15 @@ fn main() -> anyhow::Result<()> {
             }
         }
         if now >= schedule.next_camera {
-            schedule.next_camera = now + 1.0 / params.camera_rate_hz;
+            schedule.next_camera = next_due(schedule.next_camera, now, params.camera_rate_hz);
             let t = Instant::now();
             let frame = sim.render();
             load.render += t.elapsed();
             let t = Instant::now();
             match frame {
                 Ok(frame) => {
-                    let job = messages::publish_camera(
-                        &p,
-                        &sim,
-                        frame,
-                        &stamp,
-                        &intrinsics,
-                        &params,
-                        &mut rng,
-                    );
+                    let job =
+                        messages::publish_camera(&p, &sim, frame, &stamp, &intrinsics, &params);
                     if camera_jobs.send(job).is_err() {
                         tracing::error!("the image thread has stopped");
                     }

@@ -221,20 +221,21 @@ pub struct CameraJob {
     height: u32,
     rgb: Vec<u8>,
     depth: Vec<f32>,
+    /// Add the D435 noise of thesis Table 5.1.
+    noise: bool,
     /// JPEG quality when the compressed topics are published.
     compressed: Option<u8>,
 }
 
-/// Ground truth, noise and camera_info here (the sim and the noise generator are this
-/// thread's); the images for `images` to build, encode and publish.
+/// Ground truth and camera_info here (the sim is this thread's); the images for `images` to
+/// add noise to, build, encode and publish.
 pub fn publish_camera(
     p: &Publishers,
     sim: &Sim,
-    mut frame: Frame,
+    frame: Frame,
     stamp: &Time,
     intrinsics: &camera::Intrinsics,
     params: &Params,
-    rng: &mut StdRng,
 ) -> CameraJob {
     let h = header(stamp, COLOR_FRAME);
     publish(
@@ -242,16 +243,6 @@ pub fn publish_camera(
         ground_truth(sim, &frame, &h, intrinsics),
         "/sim/ground_truth",
     );
-    // Out of range reads as no return before the noise, so noise cannot make a reading.
-    for d in frame.depth.iter_mut() {
-        if !(DEPTH_MIN_M..=DEPTH_MAX_M).contains(d) {
-            *d = f32::NAN;
-        }
-    }
-    if params.noise {
-        camera::add_color_noise(&mut frame.rgb, camera::THESIS_COLOR_NOISE_STD, rng);
-        camera::add_depth_noise(&mut frame.depth, &camera::DepthNoise::thesis_d435(), rng);
-    }
     let info = intrinsics.camera_info(h.clone());
     publish(&p.color_info, info.clone(), "color camera_info");
     publish(&p.depth_info, info, "depth camera_info");
@@ -261,23 +252,36 @@ pub fn publish_camera(
         height: frame.height as u32,
         rgb: frame.rgb,
         depth: frame.depth,
+        noise: params.noise,
         compressed: params
             .publish_compressed
             .then_some(params.jpeg_quality as u8),
     }
 }
 
-/// Image messages, JPEG and PNG: the costly part of a frame, on its own thread so that
-/// physics and the next render go on meanwhile.
-pub fn images(p: &Publishers, job: CameraJob) {
+/// Sensor noise (thesis Table 5.1), image messages, JPEG and PNG: the costly part of a frame
+/// (1.2 million Gaussian draws alone), on its own thread so that physics and the next render
+/// go on meanwhile. `rng` is this thread's: frames come in order, so the noise is seeded.
+pub fn images(p: &Publishers, job: CameraJob, rng: &mut StdRng) {
     let CameraJob {
         header: h,
         width: w,
         height: hgt,
-        rgb,
-        depth,
+        mut rgb,
+        mut depth,
+        noise,
         compressed,
     } = job;
+    // Out of range reads as no return before the noise, so noise cannot make a reading.
+    for d in depth.iter_mut() {
+        if !(DEPTH_MIN_M..=DEPTH_MAX_M).contains(d) {
+            *d = f32::NAN;
+        }
+    }
+    if noise {
+        camera::add_color_noise(&mut rgb, camera::THESIS_COLOR_NOISE_STD, rng);
+        camera::add_depth_noise(&mut depth, &camera::DepthNoise::thesis_d435(), rng);
+    }
     let color = match camera::rgb8_image(h.clone(), w, hgt, rgb) {
         Ok(image) => image,
         Err(e) => return tracing::error!("colour image: {e}"),
