@@ -244,33 +244,6 @@ impl Load {
 /// Control tick: trajectory setpoints update and `/clock` advance at this period.
 const TICK: f64 = 0.01;
 
-#[cfg(test)]
-mod schedule_tests {
-    use super::*;
-
-    #[test]
-    fn sensors_keep_their_rate_on_the_control_tick() {
-        for rate in [30.0, 15.0, 50.0, 7.0] {
-            let (mut due, mut fired) = (0.0, 0);
-            for tick in 0..1000 {
-                let now = tick as f64 * TICK;
-                if now >= due {
-                    due = next_due(due, now, rate);
-                    fired += 1;
-                }
-            }
-            // 10 s of sim time.
-            let want = (10.0 * rate) as i64;
-            assert!(
-                (fired as i64 - want).abs() <= 1,
-                "{rate} Hz fired {fired} times in 10 s"
-            );
-        }
-        // After a stall the schedule restarts instead of bursting.
-        assert_eq!(next_due(0.0, 5.0, 30.0), 5.0 + 1.0 / 30.0);
-    }
-}
-
 struct Publishers {
     color: node_runtime::Publisher<Image>,
     color_info: node_runtime::Publisher<CameraInfo>,
@@ -594,4 +567,31 @@ fn main() -> anyhow::Result<()> {
     }
     tracing::info!("shutting down");
     Ok(())
+}
+
+#[cfg(test)]
+mod schedule_tests {
+    use super::*;
+
+    #[test]
+    fn sensors_keep_their_rate_on_the_control_tick() {
+        for rate in [30.0, 15.0, 50.0, 7.0] {
+            let (mut due, mut fired) = (0.0, 0);
+            for tick in 0..1000 {
+                let now = tick as f64 * TICK;
+                if now >= due {
+                    due = next_due(due, now, rate);
+                    fired += 1;
+                }
+            }
+            // 10 s of sim time.
+            let want = (10.0 * rate) as i64;
+            assert!(
+                (fired as i64 - want).abs() <= 1,
+                "{rate} Hz fired {fired} times in 10 s"
+            );
+        }
+        // After a stall the schedule restarts instead of bursting.
+        assert_eq!(next_due(0.0, 5.0, 30.0), 5.0 + 1.0 / 30.0);
+    }
 }
