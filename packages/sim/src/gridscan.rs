@@ -161,16 +161,9 @@ pub fn scan_world(
             sim.set_arm_positions(&q);
             let reading = sim.spectrometer_reading()?;
             let frame = sim.render()?;
-            let depth_mm: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(
-                frame.width as u32,
-                frame.height as u32,
-                frame
-                    .depth
-                    .iter()
-                    .map(|&z| camera::depth_m_to_mm(z, 0.0, f32::MAX))
-                    .collect(),
-            )
-            .expect("frame size");
+            let depth_m: ImageBuffer<Luma<f32>, Vec<f32>> =
+                ImageBuffer::from_raw(frame.width as u32, frame.height as u32, frame.depth)
+                    .expect("frame size");
             let rgb = RgbImage::from_raw(frame.width as u32, frame.height as u32, frame.rgb)
                 .expect("frame size");
             // Around the spectrometer's view: where the strip's axis meets the image at ρ.
@@ -188,7 +181,20 @@ pub fn scan_world(
                 .save(images.join(&name))
                 .map_err(|e| SimError::Render(e.to_string()))?;
             let depth_name = format!("s{}_b{:03}_{index:03}_depth.png", sim.world.seed, berry.id);
-            crop_centred(&depth_mm, cx, centre_v, VIEW_SIZE)
+            // Cropped in metres, then to millimetres: outside the image 0 m reads 0 mm (no
+            // return), as any other non-depth.
+            let depth_crop = crop_centred(&depth_m, cx, centre_v, VIEW_SIZE);
+            let depth_mm: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(
+                VIEW_SIZE,
+                VIEW_SIZE,
+                depth_crop
+                    .into_raw()
+                    .into_iter()
+                    .map(|z| camera::depth_m_to_mm(z, 0.0, f32::MAX))
+                    .collect(),
+            )
+            .expect("crop size");
+            depth_mm
                 .save(images.join(&depth_name))
                 .map_err(|e| SimError::Render(e.to_string()))?;
             positions.push(Position {
