@@ -157,7 +157,6 @@ impl NodeParams for Params {
     }
 }
 
-/// When the next sensor messages are due (sim time) and where real-time pacing counts from.
 /// The next time a sensor of `rate_hz` is due after firing at `now` for `due`: one period
 /// after `due`, not after `now`, so the 10 ms control tick does not stretch the period (30 Hz
 /// used to come out as 25 Hz: every 4th tick); after a stall longer than a period it restarts
@@ -172,6 +171,7 @@ fn next_due(due: f64, now: f64, rate_hz: f64) -> f64 {
     }
 }
 
+/// When the next sensor messages are due (sim time) and where real-time pacing counts from.
 struct Schedule {
     next_camera: f64,
     next_joints: f64,
