@@ -382,41 +382,45 @@ fn model_rmse(
     } else {
         &["test"]
     };
-    let mut text = String::new();
-    for split in splits {
-        let path = grid.join(format!("pairs_{split}.jsonl"));
-        text += &std::fs::read_to_string(&path)
-            .with_context(|| format!("reading {}", path.display()))?;
-    }
-    let path = grid.join(format!("pairs_{}.jsonl", splits.join("+")));
     let mut se = 0.0;
     let mut n = 0;
     let mut berries = std::collections::BTreeSet::new();
-    for (i, line) in text.lines().enumerate() {
-        let v: serde_json::Value =
-            serde_json::from_str(line).with_context(|| format!("{}:{}", path.display(), i + 1))?;
-        let field = |k: &str| {
-            v[k].as_f64()
-                .with_context(|| format!("{}:{}: no number '{k}'", path.display(), i + 1))
-        };
-        let image_path = grid.join(v["image1"].as_str().context("no image1")?);
-        let img = image::open(&image_path)
-            .with_context(|| format!("reading {}", image_path.display()))?
-            .to_rgb8();
-        let mut view = View::new(img.width(), img.into_raw())?;
-        if let Some(depth) = v["depth1"].as_str() {
-            let depth_path = grid.join(depth);
-            let d = image::open(&depth_path)
-                .with_context(|| format!("reading {}", depth_path.display()))?
-                .to_luma16();
-            view = view.with_depth(d.into_raw())?;
+    // File by file, so an error names the file and line it is in.
+    for split in splits {
+        let path = grid.join(format!("pairs_{split}.jsonl"));
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        for (i, line) in text.lines().enumerate() {
+            let v: serde_json::Value = serde_json::from_str(line)
+                .with_context(|| format!("{}:{}", path.display(), i + 1))?;
+            let field = |k: &str| {
+                v[k].as_f64()
+                    .with_context(|| format!("{}:{}: no number '{k}'", path.display(), i + 1))
+            };
+            let image_path = grid.join(v["image1"].as_str().context("no image1")?);
+            let img = image::open(&image_path)
+                .with_context(|| format!("reading {}", image_path.display()))?
+                .to_rgb8();
+            let mut view = View::new(img.width(), img.into_raw())?;
+            if let Some(depth) = v["depth1"].as_str() {
+                let depth_path = grid.join(depth);
+                let d = image::open(&depth_path)
+                    .with_context(|| format!("reading {}", depth_path.display()))?
+                    .to_luma16();
+                view = view.with_depth(d.into_raw())?;
+            }
+            let p = model.predict(&view, &[[field("dx")?, field("dy")?]])?;
+            se += (p[0].accuracy - field("accuracy2")?).powi(2);
+            n += 1;
+            berries.insert((v["world_seed"].as_u64(), v["berry"].as_u64()));
         }
-        let p = model.predict(&view, &[[field("dx")?, field("dy")?]])?;
-        se += (p[0].accuracy - field("accuracy2")?).powi(2);
-        n += 1;
-        berries.insert((v["world_seed"].as_u64(), v["berry"].as_u64()));
     }
-    anyhow::ensure!(n > 0, "{} has no pairs", path.display());
+    anyhow::ensure!(
+        n > 0,
+        "{} has no pairs in pairs_{{{}}}.jsonl",
+        grid.display(),
+        splits.join(",")
+    );
     Ok(((se / n as f64).sqrt(), n, berries.len()))
 }
 
