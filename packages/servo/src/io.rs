@@ -70,6 +70,27 @@ pub struct Io {
     rho: f64,
 }
 
+/// `image` decoded, if it decodes and `usable` accepts its encoding; otherwise a warning that
+/// names `what` and the `consequence` for the model's view.
+fn decode_for_view(
+    image: &Image,
+    what: &str,
+    consequence: &str,
+    usable: impl Fn(&camera::DecodedImage) -> bool,
+) -> Option<camera::DecodedImage> {
+    match camera::decode_image(image) {
+        Ok(d) if usable(&d) => Some(d),
+        Ok(d) => {
+            tracing::warn!("{what} encoding {}: {consequence}", d.encoding.as_ros());
+            None
+        }
+        Err(e) => {
+            tracing::warn!("{what}: {e}; {consequence}");
+            None
+        }
+    }
+}
+
 /// Depth frames kept for pairing with the colour frame (a few at 30 Hz).
 const DEPTH_FRAMES_KEPT: usize = 4;
 
@@ -399,20 +420,9 @@ impl Io {
     /// aligned depth of the same stamp (else the newest) for RGB-D models.
     fn view(&self) -> Option<View> {
         let (image, info) = (self.image_latest.as_ref()?, self.info_latest.as_ref()?);
-        let colour = match camera::decode_image(image) {
-            Ok(d) if d.rgb8().is_some() => d,
-            Ok(d) => {
-                tracing::warn!(
-                    "colour image encoding {}: no view for the model",
-                    d.encoding.as_ros()
-                );
-                return None;
-            }
-            Err(e) => {
-                tracing::warn!("colour image: {e}; no view for the model");
-                return None;
-            }
-        };
+        let colour = decode_for_view(image, "colour image", "no view for the model", |d| {
+            d.rgb8().is_some()
+        })?;
         let centre = servoing::view_centre(
             info.k[2],
             info.k[5],
@@ -437,19 +447,10 @@ impl Io {
         let Some(depth) = depth else {
             return Some(view);
         };
-        let decoded = match camera::decode_image(depth) {
-            Ok(d) if d.depth_m().is_some() => d,
-            Ok(d) => {
-                tracing::warn!(
-                    "depth encoding {}: a view without depth",
-                    d.encoding.as_ros()
-                );
-                return Some(view);
-            }
-            Err(e) => {
-                tracing::warn!("depth image: {e}; a view without depth");
-                return Some(view);
-            }
+        let Some(decoded) = decode_for_view(depth, "depth image", "a view without depth", |d| {
+            d.depth_m().is_some()
+        }) else {
+            return Some(view);
         };
         if (decoded.width, decoded.height) != (colour.width, colour.height) {
             tracing::warn!(
@@ -461,12 +462,14 @@ impl Io {
             );
             return Some(view);
         }
-        let mm: Vec<u16> = decoded
-            .depth_m()?
-            .iter()
-            .map(|&z| camera::depth_m_to_mm(z, 0.0, f32::MAX))
-            .collect();
-        let crop = View::crop_depth(&mm, decoded.width, decoded.height, centre, VIEW_SIDE).ok()?;
+        let crop = View::crop_depth_m(
+            decoded.depth_m()?,
+            decoded.width,
+            decoded.height,
+            centre,
+            VIEW_SIDE,
+        )
+        .ok()?;
         view.with_depth(crop).ok()
     }
 

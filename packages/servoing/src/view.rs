@@ -63,17 +63,18 @@ impl View {
         (((c + 1.0) / 2.0 * 255.0).round_ties_even() / 255.0) as f32
     }
 
-    /// The `side`×`side` crop of a `width`×`height` depth image (millimetres) centred on
-    /// `centre`, rounded as [`View::crop`]; outside the image reads 0 (no return).
-    pub fn crop_depth(
-        depth_mm: &[u16],
+    /// The `side`×`side` crop of a `width`×`height` z-depth image in metres centred on
+    /// `centre`, rounded as [`View::crop`], in the millimetres of the aligned depth topic
+    /// (`camera::depth_m_to_mm`); outside the image, and wherever there is no depth, reads 0.
+    pub fn crop_depth_m(
+        depth_m: &[f32],
         width: u32,
         height: u32,
         centre: (f64, f64),
         side: u32,
     ) -> Result<Vec<u16>> {
-        crop_pixels(
-            depth_mm,
+        let crop = crop_pixels(
+            depth_m,
             1,
             width,
             height,
@@ -81,7 +82,11 @@ impl View {
             side,
             "depth image",
             "values",
-        )
+        )?;
+        Ok(crop
+            .into_iter()
+            .map(|z| camera::depth_m_to_mm(z, 0.0, f32::MAX))
+            .collect())
     }
 
     /// The `side`×`side` crop of a `width`×`height` RGB8 image centred on pixel `centre`
@@ -189,14 +194,21 @@ mod tests {
 
     #[test]
     fn depth_crop_and_channel_match_the_training_encoding() {
-        let depth: Vec<u16> = (0..12).map(|i| 270 + i as u16).collect();
-        let d = View::crop_depth(&depth, 4, 3, (2.0, 1.5), 2).unwrap();
+        let depth: Vec<f32> = (0..12).map(|i| 0.270 + i as f32 * 0.001).collect();
+        let d = View::crop_depth_m(&depth, 4, 3, (2.0, 1.5), 2).unwrap();
         assert_eq!(d, [275, 276, 279, 280]);
         assert_eq!(
-            View::crop_depth(&depth, 4, 3, (0.0, 0.0), 2).unwrap(),
+            View::crop_depth_m(&depth, 4, 3, (0.0, 0.0), 2).unwrap(),
             [0, 0, 0, 270]
         );
-        assert!(View::crop_depth(&depth[..5], 4, 3, (1.0, 1.0), 2).is_err());
+        assert!(View::crop_depth_m(&depth[..5], 4, 3, (1.0, 1.0), 2).is_err());
+        // No depth (NaN) reads 0 like outside the image.
+        let mut holes = depth.clone();
+        holes[5] = f32::NAN;
+        assert_eq!(
+            View::crop_depth_m(&holes, 4, 3, (2.0, 1.5), 2).unwrap(),
+            [0, 276, 279, 280]
+        );
         // rho itself sits mid-range; 23 cm and nearer clip to 0, 33 cm and beyond (and no
         // return) to 1; 30 cm: (0.4 + 1) / 2 * 255 = 178.5, even-rounded to 178.
         let q = |n: u8| (n as f64 / 255.0) as f32;

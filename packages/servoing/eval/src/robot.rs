@@ -177,13 +177,8 @@ impl SimRobot {
             });
         }
         // The aligned depth as the topic carries it (16UC1 mm, 0 = no return).
-        let depth_mm: Vec<u16> = frame
-            .depth
-            .iter()
-            .map(|&z| camera::depth_m_to_mm(z, 0.0, f32::MAX))
-            .collect();
         let view = View::crop(&frame.rgb, w as u32, h as u32, self.centre, VIEW_SIDE)?.with_depth(
-            View::crop_depth(&depth_mm, w as u32, h as u32, self.centre, VIEW_SIDE)?,
+            View::crop_depth_m(&frame.depth, w as u32, h as u32, self.centre, VIEW_SIDE)?,
         )?;
         self.last_frame = Some(frame);
         Ok((out, view))
