@@ -43,8 +43,8 @@ import uuid
 from dataclasses import dataclass, field
 from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple, Type
 
-from cyclonedds.core import (InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState,
-                             WaitSet)
+from cyclonedds.core import (DDSException, InstanceState, Policy, Qos, ReadCondition, SampleState,
+                             ViewState, WaitSet)
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.idl import IdlStruct
 from cyclonedds.pub import DataWriter
@@ -547,7 +547,13 @@ class Peer:
         self.domain_id = domain_id
         if config is None and not os.environ.get("CYCLONEDDS_URI"):
             config = localhost_config(rcvbuf)
-        self.domain = Domain(domain_id, config) if config else None
+        try:
+            self.domain = Domain(domain_id, config) if config else None
+        except DDSException as e:
+            if e.code != DDSException.DDS_RETCODE_PRECONDITION_NOT_MET:
+                raise
+            raise RuntimeError(f"domain {domain_id} is already open in this process (another Peer "
+                               f"still holds it; take ids from random_domain_id): {e}") from e
         self.dp = DomainParticipant(domain_id, qos=Qos(Policy.Userdata(b"enclave=/;")))
         self.node_name, self.namespace = node_name, namespace
         self._topics: Dict[Tuple[str, str], Topic] = {}
@@ -758,5 +764,14 @@ class Peer:
             self._graph.wait_data(min(0.2, max(0.0, deadline - time.monotonic())))
 
 
+_domain_ids_given: set = set()
+
+
 def random_domain_id(lo: int = 1, hi: int = 100) -> int:
-    return random.SystemRandom().randint(lo, hi)
+    """A random id in [lo, hi] that no earlier call in this process returned, while the range
+    has one left: a module's long-lived node and a test's own node on the same id would see
+    each other's topics, and Cyclone refuses a second configured Domain for a live id."""
+    free = [d for d in range(lo, hi + 1) if d not in _domain_ids_given]
+    d = random.SystemRandom().choice(free or list(range(lo, hi + 1)))
+    _domain_ids_given.add(d)
+    return d
