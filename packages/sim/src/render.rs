@@ -7,7 +7,7 @@
 
 use std::time::{Duration, Instant};
 
-use mujoco_rs::mujoco_c::{mjr_finish, mjtGeom, mjtObj, mjtRndFlag};
+use mujoco_rs::mujoco_c::{mjtGeom, mjtObj, mjtRndFlag};
 use mujoco_rs::prelude::*;
 use mujoco_rs::renderer::MjRenderer;
 use mujoco_rs::wrappers::mj_model::traits::ModelType;
@@ -34,11 +34,12 @@ pub struct RenderTimes {
     pub update: Duration,
     /// The segment-to-geom lookup table.
     pub lookup: Duration,
-    /// The plain `mjr_render` pass, until its GL work is finished.
+    /// The plain `mjr_render` pass handed to the driver (llvmpipe: vertex work and binning on
+    /// this thread; the rasteriser threads shade it while the segmentation pass is prepared).
     pub render: Duration,
-    /// The segmentation pass, likewise.
+    /// The segmentation pass handed to the driver, likewise.
     pub render_segment: Duration,
-    /// Both `mjr_readPixels`.
+    /// Waiting for the rasteriser to finish both passes, then both `mjr_readPixels`.
     pub read: Duration,
     /// Flip, depth linearisation and segment-to-geom lookup.
     pub convert: Duration,
@@ -49,6 +50,10 @@ pub struct Renderer {
     scene: MjvScene,
     segment_scene: MjvScene,
     context: MjrContext,
+    /// A second MuJoCo context, for its own offscreen framebuffer: the segmentation pass draws
+    /// there, so it needs no read-back of the plain pass first, and llvmpipe rasterises the
+    /// plain pass on its threads while this thread prepares the segmentation pass.
+    segment_context: MjrContext,
     _gl: MjRenderer,
     option: MjvOption,
     perturb: MjvPerturb,
@@ -77,6 +82,8 @@ impl Renderer {
         // SAFETY: the MjRenderer above made its GL context current on this thread.
         let mut context = unsafe { MjrContext::new(model) };
         context.offscreen();
+        // SAFETY: as above, same context current.
+        let segment_context = unsafe { MjrContext::new(model) };
         let ngeom = model.ffi().ngeom as usize + 100;
         let scene = MjvScene::new(model, ngeom);
         let mut segment_scene = MjvScene::new(model, ngeom);
@@ -94,6 +101,7 @@ impl Renderer {
             scene,
             segment_scene,
             context,
+            segment_context,
             _gl: gl,
             option: MjvOption::default(),
             perturb: MjvPerturb::default(),
@@ -146,11 +154,25 @@ impl Renderer {
         }
         times.lookup += t.elapsed();
         front_to_back(&mut self.scene);
+        // No glFinish between the passes: binding the segmentation framebuffer hands the plain
+        // pass to llvmpipe's rasteriser threads, and the first read-back waits for both.
         let t = Instant::now();
+        self.context.offscreen();
         self.scene.render(&viewport, &self.context);
-        // SAFETY: plain glFinish on the current context.
-        unsafe { mjr_finish() };
         times.render += t.elapsed();
+
+        let t = Instant::now();
+        if !copy_scene(&self.scene, &mut self.segment_scene) {
+            self.segment_scene
+                .update(data, &self.option, &self.perturb, &mut camera);
+        }
+        times.update += t.elapsed();
+        let t = Instant::now();
+        self.segment_context.offscreen();
+        self.segment_scene
+            .render(&viewport, &self.segment_context);
+        times.render_segment += t.elapsed();
+
         let t = Instant::now();
         self.context
             .read_pixels(
@@ -160,20 +182,8 @@ impl Renderer {
             )
             .map_err(|e| SimError::Render(e.to_string()))?;
         times.read += t.elapsed();
-
         let t = Instant::now();
-        if !copy_scene(&self.scene, &mut self.segment_scene) {
-            self.segment_scene
-                .update(data, &self.option, &self.perturb, &mut camera);
-        }
-        times.update += t.elapsed();
-        let t = Instant::now();
-        self.segment_scene.render(&viewport, &self.context);
-        // SAFETY: as above.
-        unsafe { mjr_finish() };
-        times.render_segment += t.elapsed();
-        let t = Instant::now();
-        self.context
+        self.segment_context
             .read_pixels(Some(&mut self.raw_ids), None, &viewport)
             .map_err(|e| SimError::Render(e.to_string()))?;
         times.read += t.elapsed();
