@@ -188,13 +188,25 @@ impl Sim {
 
     /// Colour, depth and segmentation from the D435 colour camera.
     pub fn render(&mut self) -> Result<Frame, SimError> {
-        if self.renderer.is_none() {
-            self.renderer = Some(Renderer::new(&self.model, WIDTH, HEIGHT)?);
-        }
+        self.renderer()?;
         let renderer = self.renderer.as_mut().expect("just made");
         let mut frame = renderer.render(&mut self.data, self.camera_id)?;
         self.project_strip(&mut frame)?;
         Ok(frame)
+    }
+
+    /// Leave geoms wholly outside the camera's view out of rendering (on by default; frames are
+    /// the same either way, which the tests check with this switch).
+    pub fn set_render_culling(&mut self, on: bool) -> Result<(), SimError> {
+        self.renderer()?.set_culling(on);
+        Ok(())
+    }
+
+    fn renderer(&mut self) -> Result<&mut Renderer, SimError> {
+        if self.renderer.is_none() {
+            self.renderer = Some(Renderer::new(&self.model, WIDTH, HEIGHT)?);
+        }
+        Ok(self.renderer.as_mut().expect("just made"))
     }
 
     /// The spectrometer's strip of light (25 mm × 3 mm at 20 cm) as the camera sees it: every

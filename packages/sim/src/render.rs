@@ -67,6 +67,9 @@ pub struct Renderer {
     raw_ids: Vec<u8>,
     /// Colour id (scene geom index + 1) to model geom id, -1 for none; rebuilt each frame.
     geom_of_id: Vec<i32>,
+    /// Bounding-sphere radius per model geom, for culling geoms outside the view.
+    geom_rbound: Vec<f32>,
+    cull: bool,
     times: RenderTimes,
 }
 
@@ -113,8 +116,22 @@ impl Renderer {
             raw_depth: vec![0.0; width * height],
             raw_ids: vec![0; width * height * 3],
             geom_of_id: Vec::new(),
+            // SAFETY: geom_rbound holds ngeom entries.
+            geom_rbound: unsafe {
+                std::slice::from_raw_parts(model.ffi().geom_rbound, model.ffi().ngeom as usize)
+            }
+            .iter()
+            .map(|&r| r as f32)
+            .collect(),
+            cull: true,
             times: RenderTimes::default(),
         })
+    }
+
+    /// Leave out geoms wholly outside the view (on by default; the frames are the same either
+    /// way, which the tests check with this switch).
+    pub fn set_culling(&mut self, on: bool) {
+        self.cull = on;
     }
 
     /// Where the last [`Renderer::render`] spent its time.
@@ -154,6 +171,9 @@ impl Renderer {
         }
         times.lookup += t.elapsed();
         front_to_back(&mut self.scene);
+        if self.cull {
+            cull_outside_view(&mut self.scene, &self.geom_rbound, w as f32 / h as f32);
+        }
         // No glFinish between the passes: binding the segmentation framebuffer hands the plain
         // pass to llvmpipe's rasteriser threads, and the first read-back waits for both.
         let t = Instant::now();
@@ -169,8 +189,7 @@ impl Renderer {
         times.update += t.elapsed();
         let t = Instant::now();
         self.segment_context.offscreen();
-        self.segment_scene
-            .render(&viewport, &self.segment_context);
+        self.segment_scene.render(&viewport, &self.segment_context);
         times.render_segment += t.elapsed();
 
         let t = Instant::now();
@@ -247,6 +266,77 @@ fn front_to_back(scene: &mut MjvScene) {
         let (ka, kb) = (key(a), key(b));
         ka.0.cmp(&kb.0).then(ka.1.total_cmp(&kb.1))
     });
+}
+
+/// Drop the model geoms whose bounding sphere lies wholly outside the camera's frustum: they
+/// give no fragment, but llvmpipe transforms, lights and clips every vertex of them on the
+/// calling thread. Kept order; planes (unbounded) and non-model geoms always stay. The test is
+/// padded, so only geoms certainly out of view go.
+fn cull_outside_view(scene: &mut MjvScene, rbound: &[f32], aspect: f32) {
+    // SAFETY: the first ngeom entries of the scene's geom buffer are initialised geoms.
+    let (eyes, geoms) = unsafe {
+        let s = scene.ffi_mut();
+        (
+            s.camera.clone(),
+            std::slice::from_raw_parts_mut(s.geoms, s.ngeom.max(0) as usize),
+        )
+    };
+    // Mono rendering uses the mean of the two eyes, which sit ipd/2 either side.
+    let mut cam = eyes[0].clone();
+    for k in 0..3 {
+        cam.pos[k] = 0.5 * (eyes[0].pos[k] + eyes[1].pos[k]);
+    }
+    cam.frustum_center = 0.5 * (eyes[0].frustum_center + eyes[1].frustum_center);
+    if cam.orthographic != 0 || cam.frustum_near <= 0.0 {
+        return;
+    }
+    let (f, u) = (cam.forward, cam.up);
+    let r = [
+        f[1] * u[2] - f[2] * u[1],
+        f[2] * u[0] - f[0] * u[2],
+        f[0] * u[1] - f[1] * u[0],
+    ];
+    let dot = |a: [f32; 3], b: [f32; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let n = cam.frustum_near;
+    let half = if cam.frustum_width != 0.0 {
+        cam.frustum_width
+    } else {
+        0.5 * aspect * (cam.frustum_top - cam.frustum_bottom)
+    };
+    let (left, right) = (cam.frustum_center - half, cam.frustum_center + half);
+    let (bottom, top) = (cam.frustum_bottom, cam.frustum_top);
+    let inside = |g: &mujoco_rs::mujoco_c::mjvGeom| {
+        if g.objtype != mjtObj::mjOBJ_GEOM as i32 || g.type_ == mjtGeom::mjGEOM_PLANE as i32 {
+            return true;
+        }
+        let Some(&rb) = usize::try_from(g.objid).ok().and_then(|i| rbound.get(i)) else {
+            return true;
+        };
+        let radius = rb * 1.05 + 0.01;
+        let rel = [
+            g.pos[0] - cam.pos[0],
+            g.pos[1] - cam.pos[1],
+            g.pos[2] - cam.pos[2],
+        ];
+        let (x, y, z) = (dot(rel, r), dot(rel, u), dot(rel, f));
+        // Signed distance to each side plane through the eye, positive inside.
+        let side = |a: f32, c: f32, edge: f32| (a * n - edge * c) / (n * n + edge * edge).sqrt();
+        z + radius >= n
+            && z - radius <= cam.frustum_far
+            && side(x, z, left) >= -radius
+            && -side(x, z, right) >= -radius
+            && side(y, z, bottom) >= -radius
+            && -side(y, z, top) >= -radius
+    };
+    let mut kept = 0;
+    for i in 0..geoms.len() {
+        if inside(&geoms[i]) {
+            geoms.swap(kept, i);
+            kept += 1;
+        }
+    }
+    // SAFETY: shrinking ngeom only hides entries; the scene is rebuilt every frame.
+    unsafe { scene.ffi_mut().ngeom = kept as i32 };
 }
 
 /// The segmentation pass draws the same geoms as the plain one: copy them instead of a second

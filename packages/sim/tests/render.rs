@@ -103,3 +103,104 @@ fn rendered_depth_on_a_berry_agrees_with_a_ray() {
     }
     assert!(checked > 20, "only {checked} berry pixels checked");
 }
+
+/// Culling geoms outside the view must not change a single byte: seeded cameras all over the
+/// aisle, looking at the plants from near and far, at two fields of view and two aspect ratios
+/// (geoms straddling every frustum side), and the robot's own D435 in the node's full scene.
+#[test]
+fn culling_geoms_outside_the_view_leaves_every_frame_unchanged() {
+    use rand::{Rng, SeedableRng};
+    use sim::world::{ModelExtras, World, WorldParams};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(21);
+    let mut cameras = String::new();
+    for i in 0..30 {
+        let eye = [
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-0.8..-0.15),
+            rng.random_range(0.6..1.5),
+        ];
+        let target: [f64; 3] = [
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-0.1..0.1),
+            rng.random_range(0.8..1.2),
+        ];
+        let d = [target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]];
+        // MuJoCo cameras look along their -z: x = d × up, y = x × d.
+        let x = [d[1], -d[0], 0.0];
+        let y = [
+            x[1] * d[2] - x[2] * d[1],
+            x[2] * d[0] - x[0] * d[2],
+            x[0] * d[1] - x[1] * d[0],
+        ];
+        let fovy = if i % 2 == 0 { 42 } else { 58 };
+        cameras += &format!(
+            "    <camera name=\"c{i}\" pos=\"{:.3} {:.3} {:.3}\" xyaxes=\"{:.4} {:.4} {:.4} {:.4} {:.4} {:.4}\" fovy=\"{fovy}\"/>\n",
+            eye[0], eye[1], eye[2], x[0], x[1], x[2], y[0], y[1], y[2]
+        );
+    }
+    let world = World::generate(3, &WorldParams::default()).unwrap();
+    let model =
+        MjModel::from_xml_string(&world.to_mjcf(&ModelExtras::worldbody(&cameras))).unwrap();
+    let mut data = model.make_data();
+    data.forward();
+    for (w, h) in [(640, 480), (640, 240)] {
+        let mut renderer = Renderer::new(&model, w, h).unwrap();
+        for cam in 0..30 {
+            renderer.set_culling(true);
+            let culled = renderer.render(&mut data, cam).unwrap();
+            renderer.set_culling(false);
+            let all = renderer.render(&mut data, cam).unwrap();
+            assert!(
+                culled == all,
+                "camera {cam} at {w}x{h}: {} pixels differ",
+                (0..w * h)
+                    .filter(
+                        |&i| culled.rgb[i * 3..i * 3 + 3] != all.rgb[i * 3..i * 3 + 3]
+                            || culled.depth[i].to_bits() != all.depth[i].to_bits()
+                            || culled.geom[i] != all.geom[i]
+                    )
+                    .count()
+            );
+        }
+    }
+}
+
+#[test]
+fn culling_leaves_the_robots_own_camera_frames_unchanged() {
+    // The start pose of three worlds (the node's first frames).
+    for seed in 1..=3 {
+        let mut sim = sim::Sim::new(seed, &sim::world::WorldParams::default()).unwrap();
+        let culled = sim.render().unwrap();
+        sim.set_render_culling(false).unwrap();
+        assert!(
+            culled == sim.render().unwrap(),
+            "world {seed}, start pose: frames differ"
+        );
+    }
+    let mut sim = sim::Sim::new(4, &sim::world::WorldParams::default()).unwrap();
+    let points: Vec<[f64; 3]> = sim
+        .world
+        .berries
+        .iter()
+        .map(|b| b.widest_centre())
+        .collect();
+    let mut poses = 0;
+    for (i, p) in points.iter().enumerate() {
+        if poses == 4 {
+            break;
+        }
+        // Near (the inspection approach) and far (the overview).
+        let rho = if i % 2 == 0 { 0.28 } else { 0.45 };
+        let Some(q) = sim.facing(*p, rho) else {
+            continue;
+        };
+        sim.set_arm_positions(&q);
+        sim.set_render_culling(true).unwrap();
+        let culled = sim.render().unwrap();
+        sim.set_render_culling(false).unwrap();
+        let all = sim.render().unwrap();
+        assert!(culled == all, "berry {i} from {rho} m: frames differ");
+        poses += 1;
+    }
+    assert_eq!(poses, 4, "reachable poses");
+}
