@@ -21,8 +21,12 @@ fn main() {
     let mut renderer = Renderer::new(&model, 640, 480).expect("renderer");
     renderer.render(&mut data, 0).expect("warm-up");
     let mut parts = RenderTimes::default();
+    // Windows of 50 frames: this shared machine's speed drifts, so the median window is the
+    // figure to quote, with the spread beside it.
+    let mut windows = Vec::new();
     let start = Instant::now();
-    for _ in 0..frames {
+    let mut window_start = start;
+    for i in 0..frames {
         std::hint::black_box(renderer.render(&mut data, 0).expect("render"));
         let t = renderer.times();
         parts.update += t.update;
@@ -31,14 +35,28 @@ fn main() {
         parts.render_segment += t.render_segment;
         parts.read += t.read;
         parts.convert += t.convert;
+        if (i + 1) % 50 == 0 {
+            windows.push(50.0 / window_start.elapsed().as_secs_f64());
+            window_start = Instant::now();
+        }
     }
     let secs = start.elapsed().as_secs_f64();
+    windows.sort_by(f64::total_cmp);
     println!(
         "render 640x480 RGB + depth + segmentation: {frames} frames in {secs:.2} s = {:.1} frames/s ({:.2} ms/frame), {} geoms",
         frames as f64 / secs,
         secs * 1e3 / frames as f64,
         model.ffi().ngeom
     );
+    if !windows.is_empty() {
+        println!(
+            "  windows of 50 frames: median {:.1} frames/s (slowest {:.1}, fastest {:.1}, {} windows)",
+            windows[windows.len() / 2],
+            windows[0],
+            windows[windows.len() - 1],
+            windows.len()
+        );
+    }
     let ms = |d: Duration| d.as_secs_f64() * 1e3 / frames as f64;
     println!(
         "  per frame: update scene {:.2} ms, lookup table {:.3} ms, render {:.2} ms (plain {:.2} + segmentation {:.2}), read pixels {:.2} ms, convert {:.2} ms",

@@ -86,7 +86,13 @@ impl Renderer {
         let mut context = unsafe { MjrContext::new(model) };
         context.offscreen();
         // SAFETY: as above, same context current.
-        let segment_context = unsafe { MjrContext::new(model) };
+        let mut segment_context = unsafe { MjrContext::new(model) };
+        // Read back RGBA: llvmpipe copies it row by row, RGB it converts pixel by pixel.
+        // SAFETY: a plain field of each context, read by mjr_readPixels.
+        unsafe {
+            context.ffi_mut().readPixelFormat = GL_RGBA;
+            segment_context.ffi_mut().readPixelFormat = GL_RGBA;
+        }
         let ngeom = model.ffi().ngeom as usize + 100;
         let scene = MjvScene::new(model, ngeom);
         let mut segment_scene = MjvScene::new(model, ngeom);
@@ -112,9 +118,9 @@ impl Renderer {
             height,
             near: vis.map.znear * extent,
             far: vis.map.zfar * extent,
-            raw_rgb: vec![0; width * height * 3],
+            raw_rgb: vec![0; width * height * 4],
             raw_depth: vec![0.0; width * height],
-            raw_ids: vec![0; width * height * 3],
+            raw_ids: vec![0; width * height * 4],
             geom_of_id: Vec::new(),
             // SAFETY: geom_rbound holds ngeom entries.
             geom_rbound: unsafe {
@@ -215,35 +221,53 @@ impl Renderer {
             depth: vec![0.0; w * h],
             geom: vec![-1; w * h],
         };
-        let k = 1.0 - self.near / self.far;
-        let near = self.near;
-        let lut = &self.geom_of_id;
-        for (row, ((rgb, depth), geom)) in frame
-            .rgb
-            .chunks_exact_mut(w * 3)
-            .zip(frame.depth.chunks_exact_mut(w))
-            .zip(frame.geom.chunks_exact_mut(w))
-            .enumerate()
-        {
-            // OpenGL reads bottom-up.
-            let src = (h - 1 - row) * w;
-            rgb.copy_from_slice(&self.raw_rgb[src * 3..(src + w) * 3]);
-            // Window depth to metric z-depth (linearised as MjRenderer does; same operations,
-            // so the same bits).
-            for (d, z) in depth.iter_mut().zip(&self.raw_depth[src..src + w]) {
-                *d = near / (1.0 - z * k);
-            }
-            for (g, id) in geom
-                .iter_mut()
-                .zip(self.raw_ids[src * 3..(src + w) * 3].chunks_exact(3))
-            {
-                let id = id[0] as usize | (id[1] as usize) << 8 | (id[2] as usize) << 16;
-                *g = lut.get(id).copied().unwrap_or(-1);
-            }
-        }
+        convert_colour_and_depth(
+            &self.raw_rgb,
+            &self.raw_depth,
+            (self.near, self.far),
+            w,
+            &mut frame.rgb,
+            &mut frame.depth,
+        );
+        convert_ids(&self.raw_ids, &self.geom_of_id, w, &mut frame.geom);
         times.convert = t.elapsed();
         self.times = times;
         Ok(frame)
+    }
+}
+
+const GL_RGBA: i32 = 0x1908;
+
+/// RGBA and window depth (rows bottom-up) to RGB and metric z-depth (rows top-down).
+fn convert_colour_and_depth(
+    rgba: &[u8],
+    window_depth: &[f32],
+    (near, far): (f32, f32),
+    w: usize,
+    rgb: &mut [u8],
+    depth: &mut [f32],
+) {
+    for (out, row) in rgb.chunks_exact_mut(w * 3).zip(rgba.chunks_exact(w * 4).rev()) {
+        for (o, p) in out.chunks_exact_mut(3).zip(row.chunks_exact(4)) {
+            o.copy_from_slice(&p[..3]);
+        }
+    }
+    // Linearised as MjRenderer does; same operations, so the same bits.
+    let k = 1.0 - near / far;
+    for (out, row) in depth.chunks_exact_mut(w).zip(window_depth.chunks_exact(w).rev()) {
+        for (d, z) in out.iter_mut().zip(row) {
+            *d = near / (1.0 - z * k);
+        }
+    }
+}
+
+/// Colour ids (RGBA rows, bottom-up) to model geom ids (rows top-down).
+fn convert_ids(ids: &[u8], lut: &[i32], w: usize, geom: &mut [i32]) {
+    for (out, row) in geom.chunks_exact_mut(w).zip(ids.chunks_exact(w * 4).rev()) {
+        for (g, id) in out.iter_mut().zip(row.chunks_exact(4)) {
+            let id = id[0] as usize | (id[1] as usize) << 8 | (id[2] as usize) << 16;
+            *g = lut.get(id).copied().unwrap_or(-1);
+        }
     }
 }
 
