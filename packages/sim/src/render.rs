@@ -2,8 +2,10 @@
 //!
 //! mujoco-rs's `MjRenderer` owns the EGL context (Mesa llvmpipe here) but gives no
 //! segmentation; this renderer keeps it only for the context and draws its own scene twice:
-//! plain, then with `mjRND_SEGMENT | mjRND_IDCOLOR`, whose pixel colour is the scene geom
-//! index + 1.
+//! with `mjRND_SEGMENT | mjRND_IDCOLOR` (pixel colour = scene geom index + 1), then plain.
+//! On llvmpipe every geom costs vertex work on the calling thread and every fragment costs
+//! rasteriser time, so geoms out of view are culled, opaque ones go nearest first, and the
+//! two passes use separate framebuffers so one is shaded while the other is prepared.
 
 use std::time::{Duration, Instant};
 
@@ -35,9 +37,9 @@ pub struct RenderTimes {
     /// The segment-to-geom lookup table.
     pub lookup: Duration,
     /// The plain `mjr_render` pass handed to the driver (llvmpipe: vertex work and binning on
-    /// this thread; the rasteriser threads shade it while the segmentation pass is prepared).
+    /// this thread, while its rasteriser threads shade the segmentation pass).
     pub render: Duration,
-    /// The segmentation pass handed to the driver, likewise.
+    /// The segmentation pass handed to the driver, first.
     pub render_segment: Duration,
     /// Waiting for the rasteriser to finish both passes, then both `mjr_readPixels`.
     pub read: Duration,
@@ -51,8 +53,8 @@ pub struct Renderer {
     segment_scene: MjvScene,
     context: MjrContext,
     /// A second MuJoCo context, for its own offscreen framebuffer: the segmentation pass draws
-    /// there, so it needs no read-back of the plain pass first, and llvmpipe rasterises the
-    /// plain pass on its threads while this thread prepares the segmentation pass.
+    /// there, so neither pass waits for the other's read-back, and llvmpipe rasterises one
+    /// while this thread prepares the other.
     segment_context: MjrContext,
     _gl: MjRenderer,
     option: MjvOption,
@@ -180,24 +182,40 @@ impl Renderer {
         if self.cull {
             cull_outside_view(&mut self.scene, &self.geom_rbound, w as f32 / h as f32);
         }
-        // No glFinish between the passes: binding the segmentation framebuffer hands the plain
-        // pass to llvmpipe's rasteriser threads, and the first read-back waits for both.
-        let t = Instant::now();
-        self.context.offscreen();
-        self.scene.render(&viewport, &self.context);
-        times.render += t.elapsed();
-
         let t = Instant::now();
         if !copy_scene(&self.scene, &mut self.segment_scene) {
             self.segment_scene
                 .update(data, &self.option, &self.perturb, &mut camera);
         }
         times.update += t.elapsed();
+        // Segmentation first, into its own framebuffer, and no glFinish between the passes:
+        // binding the plain pass's framebuffer hands the short segmentation pass to llvmpipe's
+        // rasteriser threads while this thread prepares the plain pass, and the first
+        // read-back waits for both.
         let t = Instant::now();
         self.segment_context.offscreen();
         self.segment_scene.render(&viewport, &self.segment_context);
         times.render_segment += t.elapsed();
+        let t = Instant::now();
+        self.context.offscreen();
+        self.scene.render(&viewport, &self.context);
+        times.render += t.elapsed();
 
+        let mut frame = Frame {
+            width: w,
+            height: h,
+            rgb: vec![0; w * h * 3],
+            depth: vec![0.0; w * h],
+            geom: vec![-1; w * h],
+        };
+        let t = Instant::now();
+        self.segment_context
+            .read_pixels(Some(&mut self.raw_ids), None, &viewport)
+            .map_err(|e| SimError::Render(e.to_string()))?;
+        times.read += t.elapsed();
+        let t = Instant::now();
+        convert_ids(&self.raw_ids, &self.geom_of_id, w, &mut frame.geom);
+        times.convert += t.elapsed();
         let t = Instant::now();
         self.context
             .read_pixels(
@@ -208,19 +226,6 @@ impl Renderer {
             .map_err(|e| SimError::Render(e.to_string()))?;
         times.read += t.elapsed();
         let t = Instant::now();
-        self.segment_context
-            .read_pixels(Some(&mut self.raw_ids), None, &viewport)
-            .map_err(|e| SimError::Render(e.to_string()))?;
-        times.read += t.elapsed();
-
-        let t = Instant::now();
-        let mut frame = Frame {
-            width: w,
-            height: h,
-            rgb: vec![0; w * h * 3],
-            depth: vec![0.0; w * h],
-            geom: vec![-1; w * h],
-        };
         convert_colour_and_depth(
             &self.raw_rgb,
             &self.raw_depth,
@@ -229,8 +234,7 @@ impl Renderer {
             &mut frame.rgb,
             &mut frame.depth,
         );
-        convert_ids(&self.raw_ids, &self.geom_of_id, w, &mut frame.geom);
-        times.convert = t.elapsed();
+        times.convert += t.elapsed();
         self.times = times;
         Ok(frame)
     }
@@ -247,14 +251,20 @@ fn convert_colour_and_depth(
     rgb: &mut [u8],
     depth: &mut [f32],
 ) {
-    for (out, row) in rgb.chunks_exact_mut(w * 3).zip(rgba.chunks_exact(w * 4).rev()) {
+    for (out, row) in rgb
+        .chunks_exact_mut(w * 3)
+        .zip(rgba.chunks_exact(w * 4).rev())
+    {
         for (o, p) in out.chunks_exact_mut(3).zip(row.chunks_exact(4)) {
             o.copy_from_slice(&p[..3]);
         }
     }
     // Linearised as MjRenderer does; same operations, so the same bits.
     let k = 1.0 - near / far;
-    for (out, row) in depth.chunks_exact_mut(w).zip(window_depth.chunks_exact(w).rev()) {
+    for (out, row) in depth
+        .chunks_exact_mut(w)
+        .zip(window_depth.chunks_exact(w).rev())
+    {
         for (d, z) in out.iter_mut().zip(row) {
             *d = near / (1.0 - z * k);
         }
