@@ -68,6 +68,38 @@ fn main() {
         ms(parts.read),
         ms(parts.convert)
     );
+    // The node's own frame: the robot's D435 at its start pose, through Sim::render (the
+    // renderer, then the strip of light drawn from the depth image).
+    let mut sim = sim::Sim::new(1, &WorldParams::default()).expect("sim");
+    sim.render().expect("warm-up");
+    let n = frames.min(200);
+    let (mut in_renderer, mut parts, start) =
+        (Duration::ZERO, RenderTimes::default(), Instant::now());
+    for _ in 0..n {
+        std::hint::black_box(sim.render().expect("render"));
+        let t = sim.render_times().expect("rendered");
+        in_renderer += t.update + t.lookup + t.render + t.render_segment + t.read + t.convert;
+        parts.render += t.render;
+        parts.render_segment += t.render_segment;
+        parts.read += t.read;
+        parts.convert += t.convert;
+    }
+    let secs = start.elapsed().as_secs_f64();
+    println!(
+        "robot D435 through Sim::render (strip of light included): {:.1} frames/s ({:.2} ms/frame: renderer {:.2} ms, strip {:.2} ms)",
+        n as f64 / secs,
+        secs * 1e3 / n as f64,
+        in_renderer.as_secs_f64() * 1e3 / n as f64,
+        (secs - in_renderer.as_secs_f64()) * 1e3 / n as f64
+    );
+    let ms = |d: Duration| d.as_secs_f64() * 1e3 / n as f64;
+    println!(
+        "  renderer per frame: plain {:.2} + segmentation {:.2} ms, read pixels {:.2} ms, convert {:.2} ms",
+        ms(parts.render),
+        ms(parts.render_segment),
+        ms(parts.read),
+        ms(parts.convert)
+    );
     let steps = 5000;
     let start = Instant::now();
     for _ in 0..steps {

@@ -195,6 +195,11 @@ impl Sim {
         Ok(frame)
     }
 
+    /// Where the renderer spent the last [`Sim::render`]'s time (None before the first).
+    pub fn render_times(&self) -> Option<render::RenderTimes> {
+        self.renderer.as_ref().map(Renderer::times)
+    }
+
     /// Leave geoms wholly outside the camera's view out of rendering (on by default; frames are
     /// the same either way, which the tests check with this switch).
     pub fn set_render_culling(&mut self, on: bool) -> Result<(), SimError> {

@@ -439,10 +439,14 @@ impl World {
         }
         x.push_str(&extra.assets);
         x.push_str("  </asset>\n  <worldbody>\n");
+        // The floor's third size is MuJoCo's render grid spacing: at 0.1 m the 40 m floor was
+        // 160,000 quads of vertex work every frame (a third of a llvmpipe frame); its lights
+        // are directional and it casts no shadow, so 5 m changes floor pixels by at most one
+        // level of 255 and its depth by under 1e-5 (rounding), nothing else.
         let _ = writeln!(
             x,
             r#"    <light name="sun" directional="true" pos="0 0 5" dir="{:.3} {:.3} {:.3}" diffuse="{i:.3} {i:.3} {i:.3}" castshadow="false"/>
-    <geom name="floor" type="plane" size="20 20 0.1" material="soil" contype="0" conaffinity="0"/>"#,
+    <geom name="floor" type="plane" size="20 20 5" material="soil" contype="0" conaffinity="0"/>"#,
             self.sun_dir[0],
             self.sun_dir[1],
             self.sun_dir[2],
