@@ -227,17 +227,46 @@ impl Sim {
         let (fy, cx, cy) = (k.fy, k.cx, k.cy);
         let half_w = geometry.strip_width / 2.0 / geometry.target_distance;
         let half_h = geometry.strip_height / 2.0 / geometry.target_distance;
-        for (i, d) in frame.depth.iter().enumerate() {
-            let z = *d as f64;
-            if !z.is_finite() || z <= 0.0 || z > geometry.max_range + 0.2 {
-                continue;
-            }
-            let (u, v) = ((i % frame.width) as f64, (i / frame.width) as f64);
-            let p = to_projector * Point3::new((u - cx) * z / fy, (v - cy) * z / fy, z);
-            if p.z > 0.02 && p.x.abs() <= half_w * p.z && p.y.abs() <= half_h * p.z {
-                for c in &mut frame.rgb[i * 3..i * 3 + 3] {
-                    // A bright, slightly warm halogen-white lamp over the surface's own colour.
-                    *c = (*c as f64 * 0.45 + 150.0).min(255.0) as u8;
+        let (m, t) = (
+            *to_projector.rotation.to_rotation_matrix().matrix(),
+            to_projector.translation.vector,
+        );
+        const MARGIN: f64 = 1e-9;
+        let width = frame.width;
+        // Projector-frame direction of pixel (u, v)'s ray = column part + row part.
+        let column_rays: Vec<Vector3<f64>> = (0..width)
+            .map(|u| m.column(0) * ((u as f64 - cx) / fy))
+            .collect();
+        for (row, (depths, rgb)) in frame
+            .depth
+            .chunks_exact(width)
+            .zip(frame.rgb.chunks_exact_mut(width * 3))
+            .enumerate()
+        {
+            let v = row as f64;
+            let row_ray = m.column(1) * ((v - cy) / fy) + m.column(2);
+            for (col, (d, c)) in depths.iter().zip(rgb.chunks_exact_mut(3)).enumerate() {
+                let z = *d as f64;
+                if !z.is_finite() || z <= 0.0 || z > geometry.max_range + 0.2 {
+                    continue;
+                }
+                // Most pixels are far outside the thin wedge: the same transform as a matrix
+                // on precomputed rays (rounding differently, by ~1e-16) rules them out, with a
+                // margin that leaves every decision to the exact test below.
+                let a = (column_rays[col] + row_ray) * z + t;
+                if a.z <= 0.02 - MARGIN
+                    || a.x.abs() > half_w * a.z + MARGIN
+                    || a.y.abs() > half_h * a.z + MARGIN
+                {
+                    continue;
+                }
+                let u = col as f64;
+                let p = to_projector * Point3::new((u - cx) * z / fy, (v - cy) * z / fy, z);
+                if p.z > 0.02 && p.x.abs() <= half_w * p.z && p.y.abs() <= half_h * p.z {
+                    for c in c {
+                        // A bright, slightly warm halogen-white lamp over the surface's colour.
+                        *c = (*c as f64 * 0.45 + 150.0).min(255.0) as u8;
+                    }
                 }
             }
         }
@@ -335,3 +364,74 @@ pub fn default_sim(seed: u64) -> Result<Sim, SimError> {
 
 pub use robot::COLOR_OPTICAL_FRAME;
 pub type Point = Point3<f64>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The strip of light as first written: every pixel through the exact transform.
+    fn project_strip_naive(sim: &Sim, frame: &mut Frame) {
+        let geometry = SpectrometerGeometry::default();
+        let camera = sim.frame_pose(COLOR_OPTICAL_FRAME).unwrap();
+        let projector = sim.frame_pose("projector_frame").unwrap();
+        let to_projector = projector.inverse() * camera;
+        let k = intrinsics();
+        let (fy, cx, cy) = (k.fy, k.cx, k.cy);
+        let half_w = geometry.strip_width / 2.0 / geometry.target_distance;
+        let half_h = geometry.strip_height / 2.0 / geometry.target_distance;
+        for (i, d) in frame.depth.iter().enumerate() {
+            let z = *d as f64;
+            if !z.is_finite() || z <= 0.0 || z > geometry.max_range + 0.2 {
+                continue;
+            }
+            let (u, v) = ((i % frame.width) as f64, (i / frame.width) as f64);
+            let p = to_projector * Point3::new((u - cx) * z / fy, (v - cy) * z / fy, z);
+            if p.z > 0.02 && p.x.abs() <= half_w * p.z && p.y.abs() <= half_h * p.z {
+                for c in &mut frame.rgb[i * 3..i * 3 + 3] {
+                    *c = (*c as f64 * 0.45 + 150.0).min(255.0) as u8;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_fast_strip_of_light_lights_exactly_the_pixels_the_exact_transform_does() {
+        let mut sim = Sim::new(4, &WorldParams::default()).unwrap();
+        let points: Vec<[f64; 3]> = sim
+            .world
+            .berries
+            .iter()
+            .map(|b| b.widest_centre())
+            .collect();
+        let mut checked = 0;
+        for (i, p) in points.iter().enumerate() {
+            let rho = [0.2, 0.28, 0.35][i % 3];
+            let Some(q) = sim.facing(*p, rho) else {
+                continue;
+            };
+            sim.set_arm_positions(&q);
+            sim.renderer().unwrap();
+            let renderer = sim.renderer.as_mut().unwrap();
+            let plain = renderer.render(&mut sim.data, sim.camera_id).unwrap();
+            let (mut fast, mut naive) = (plain.clone(), plain.clone());
+            sim.project_strip(&mut fast).unwrap();
+            project_strip_naive(&sim, &mut naive);
+            assert!(fast.rgb == naive.rgb, "berry {i} from {rho} m");
+            let lit = plain
+                .rgb
+                .iter()
+                .zip(&fast.rgb)
+                .filter(|(a, b)| a != b)
+                .count();
+            assert!(
+                lit > 100,
+                "berry {i} from {rho} m: the strip lit only {lit} bytes"
+            );
+            checked += 1;
+            if checked == 3 {
+                return;
+            }
+        }
+        panic!("only {checked} reachable berries");
+    }
+}
