@@ -2,7 +2,6 @@
 //! joint_state_broadcaster publish).
 
 use interfaces::builtin_interfaces::msg::Time;
-use interfaces::geometry_msgs::msg::{Quaternion, Transform, TransformStamped, Vector3};
 use interfaces::sensor_msgs::msg::JointState;
 use interfaces::std_msgs::msg::Header;
 use interfaces::tf2_msgs::msg::TFMessage;
@@ -10,35 +9,7 @@ use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3 as V3};
 use robot_description::{ARM_JOINTS, RobotDescription, pose_from_urdf};
 
 /// One transform, `parent` → `child`.
-pub fn transform(
-    stamp: &Time,
-    parent: &str,
-    child: &str,
-    iso: &Isometry3<f64>,
-) -> TransformStamped {
-    let t = iso.translation.vector;
-    let q = iso.rotation.quaternion();
-    TransformStamped {
-        header: Header {
-            stamp: stamp.clone(),
-            frame_id: parent.to_owned(),
-        },
-        child_frame_id: child.to_owned(),
-        transform: Transform {
-            translation: Vector3 {
-                x: t.x,
-                y: t.y,
-                z: t.z,
-            },
-            rotation: Quaternion {
-                x: q.i,
-                y: q.j,
-                z: q.k,
-                w: q.w,
-            },
-        },
-    }
-}
+pub use transforms::transform_stamped as transform;
 
 /// Every fixed joint of the URDF (`/tf_static`).
 pub fn static_transforms(description: &RobotDescription, stamp: &Time) -> TFMessage {

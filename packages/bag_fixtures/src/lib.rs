@@ -10,7 +10,7 @@ use std::path::Path;
 use bag::{BagWriter, Durability, History, Qos, Reliability, TopicId, TopicInfo, WriterOptions};
 use interfaces::RosMessage;
 use interfaces::builtin_interfaces::msg::Time;
-use interfaces::geometry_msgs::msg::{Quaternion, Transform, TransformStamped, Vector3};
+use interfaces::geometry_msgs::msg::TransformStamped;
 use interfaces::sensor_msgs::msg::{CameraInfo, Image};
 use interfaces::std_msgs::msg::Header;
 use interfaces::tf2_msgs::msg::TFMessage;
@@ -144,25 +144,7 @@ fn header(ns: u64, frame: &str) -> Header {
 }
 
 fn transform(ns: u64, parent: &str, child: &str, iso: &Isometry3<f64>) -> TransformStamped {
-    let t = iso.translation.vector;
-    let q = iso.rotation.quaternion();
-    TransformStamped {
-        header: header(ns, parent),
-        child_frame_id: child.to_owned(),
-        transform: Transform {
-            translation: Vector3 {
-                x: t.x,
-                y: t.y,
-                z: t.z,
-            },
-            rotation: Quaternion {
-                x: q.i,
-                y: q.j,
-                z: q.k,
-                w: q.w,
-            },
-        },
-    }
+    transforms::transform_stamped(&stamp(ns), parent, child, iso)
 }
 
 /// Every frame of the robot as it stands: the base in the world, the URDF's fixed joints and

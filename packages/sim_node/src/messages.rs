@@ -1,7 +1,7 @@
 //! Sim state to ROS messages.
 
 use interfaces::builtin_interfaces::msg::Time;
-use interfaces::geometry_msgs::msg::{Point, Quaternion, Transform, TransformStamped, Vector3};
+use interfaces::geometry_msgs::msg::Point;
 use interfaces::sensor_msgs::msg::{Image, JointState, LaserScan, Range, RegionOfInterest};
 use interfaces::std_msgs::msg::Header;
 use interfaces::strawberry_interfaces::msg::{
@@ -16,6 +16,7 @@ use sim::render::Frame;
 use spectrometer::{Reading, SpectrometerGeometry};
 
 use crate::{Params, Publishers, publish};
+use transforms::transform_stamped;
 
 /// The sim's world frame: the robot's base never moves, so odometry is the world.
 pub const WORLD_FRAME: &str = "odom";
@@ -35,28 +36,6 @@ fn header(stamp: &Time, frame: &str) -> Header {
     }
 }
 
-fn tf(stamp: &Time, parent: &str, child: &str, iso: &Isometry3<f64>) -> TransformStamped {
-    let t = iso.translation.vector;
-    let q = iso.rotation.quaternion();
-    TransformStamped {
-        header: header(stamp, parent),
-        child_frame_id: child.to_owned(),
-        transform: Transform {
-            translation: Vector3 {
-                x: t.x,
-                y: t.y,
-                z: t.z,
-            },
-            rotation: Quaternion {
-                x: q.i,
-                y: q.j,
-                z: q.k,
-                w: q.w,
-            },
-        },
-    }
-}
-
 use robot_description::pose_from_urdf as urdf_origin;
 
 /// Every fixed joint of the URDF (robot_state_publisher's `/tf_static`).
@@ -69,7 +48,7 @@ pub fn static_transforms(sim: &Sim, t: f64) -> TFMessage {
         .iter()
         .filter(|j| matches!(j.joint_type, urdf_rs::JointType::Fixed))
         .map(|j| {
-            tf(
+            transform_stamped(
                 &stamp,
                 &j.parent.link,
                 &j.child.link,
@@ -83,7 +62,7 @@ pub fn static_transforms(sim: &Sim, t: f64) -> TFMessage {
 /// The moving joints at the arm's current positions, and the base in the world.
 pub fn transforms(sim: &Sim, stamp: &Time) -> TFMessage {
     let q = sim.arm_positions();
-    let mut transforms = vec![tf(
+    let mut transforms = vec![transform_stamped(
         stamp,
         WORLD_FRAME,
         "base_footprint",
@@ -99,7 +78,7 @@ pub fn transforms(sim: &Sim, stamp: &Time) -> TFMessage {
             Translation3::identity(),
             UnitQuaternion::from_axis_angle(&axis, q[i]),
         );
-        transforms.push(tf(
+        transforms.push(transform_stamped(
             stamp,
             &joint.parent.link,
             &joint.child.link,

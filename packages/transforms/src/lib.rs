@@ -5,7 +5,9 @@
 
 use std::collections::{HashMap, VecDeque};
 
-use interfaces::geometry_msgs::msg::TransformStamped;
+use interfaces::builtin_interfaces::msg::Time;
+use interfaces::geometry_msgs::msg::{self, Transform, TransformStamped};
+use interfaces::std_msgs::msg::Header;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -59,6 +61,37 @@ pub fn isometry(t: &TransformStamped) -> Isometry3<f64> {
         Translation3::new(tr.x, tr.y, tr.z),
         UnitQuaternion::from_quaternion(Quaternion::new(r.w, r.x, r.y, r.z)),
     )
+}
+
+/// The message of parent_T_child `iso` (the inverse of [`isometry`]).
+pub fn transform_stamped(
+    stamp: &Time,
+    parent: &str,
+    child: &str,
+    iso: &Isometry3<f64>,
+) -> TransformStamped {
+    let t = iso.translation.vector;
+    let q = iso.rotation.quaternion();
+    TransformStamped {
+        header: Header {
+            stamp: stamp.clone(),
+            frame_id: parent.to_owned(),
+        },
+        child_frame_id: child.to_owned(),
+        transform: Transform {
+            translation: msg::Vector3 {
+                x: t.x,
+                y: t.y,
+                z: t.z,
+            },
+            rotation: msg::Quaternion {
+                x: q.i,
+                y: q.j,
+                z: q.k,
+                w: q.w,
+            },
+        },
+    }
 }
 
 fn strip(frame: &str) -> &str {
@@ -209,28 +242,30 @@ impl TfBuffer {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use interfaces::builtin_interfaces::msg::Time;
-    use interfaces::geometry_msgs::msg::{Quaternion as Q, Transform, Vector3};
-    use interfaces::std_msgs::msg::Header;
 
     fn tf(parent: &str, child: &str, sec: i32, x: f64, yaw: f64) -> TransformStamped {
-        let q = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
-        TransformStamped {
-            header: Header {
-                stamp: Time { sec, nanosec: 0 },
-                frame_id: parent.into(),
-            },
-            child_frame_id: child.into(),
-            transform: Transform {
-                translation: Vector3 { x, y: 0.0, z: 0.0 },
-                rotation: Q {
-                    x: q.i,
-                    y: q.j,
-                    z: q.k,
-                    w: q.w,
-                },
-            },
-        }
+        let iso = Isometry3::from_parts(
+            Translation3::new(x, 0.0, 0.0),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+        );
+        transform_stamped(&Time { sec, nanosec: 0 }, parent, child, &iso)
+    }
+
+    #[test]
+    fn a_message_and_its_isometry_round_trip() {
+        let iso = Isometry3::from_parts(
+            Translation3::new(0.1, -0.2, 0.3),
+            UnitQuaternion::from_euler_angles(0.4, -0.5, 0.6),
+        );
+        let t = transform_stamped(&Time { sec: 3, nanosec: 7 }, "world", "camera", &iso);
+        assert_eq!(
+            (t.header.frame_id.as_str(), t.child_frame_id.as_str()),
+            ("world", "camera")
+        );
+        assert_eq!((t.header.stamp.sec, t.header.stamp.nanosec), (3, 7));
+        let back = isometry(&t);
+        assert!((back.translation.vector - iso.translation.vector).norm() < 1e-15);
+        assert!(back.rotation.angle_to(&iso.rotation) < 1e-12);
     }
 
     #[test]
