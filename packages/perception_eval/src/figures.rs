@@ -5,35 +5,8 @@
 use std::path::Path;
 
 use anyhow::Context;
+use plot_font::{err, register_sans as register_font};
 use plotters::prelude::*;
-use plotters::style::FontStyle;
-
-const FONT_PATHS: [&str; 3] = [
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/TTF/DejaVuSans.ttf",
-    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-];
-
-fn register_font() -> anyhow::Result<()> {
-    static DONE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
-    DONE.get_or_init(|| {
-        let bytes = FONT_PATHS
-            .iter()
-            .find_map(|p| std::fs::read(p).ok())
-            .ok_or_else(|| {
-                format!("no DejaVu Sans in {FONT_PATHS:?} (Debian: fonts-dejavu-core)")
-            })?;
-        let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
-            .map_err(|_| "DejaVu Sans did not load".to_string())
-    })
-    .clone()
-    .map_err(anyhow::Error::msg)
-}
-
-fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
-    anyhow::anyhow!("{e:?}")
-}
 
 pub fn confusion(
     path: &Path,

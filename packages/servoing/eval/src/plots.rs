@@ -4,37 +4,10 @@
 use std::path::Path;
 
 use anyhow::Context;
+use plot_font::{err, register_sans as register_font};
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 
 use crate::Sample;
-
-const FONT_PATHS: [&str; 3] = [
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/TTF/DejaVuSans.ttf",
-    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-];
-
-/// plotters' ab_glyph text needs a registered font: DejaVu Sans from the system (Debian
-/// `fonts-dejavu-core`).
-fn register_font() -> anyhow::Result<()> {
-    let bytes = FONT_PATHS
-        .iter()
-        .find_map(|p| std::fs::read(p).ok())
-        .with_context(|| {
-            format!(
-                "no DejaVu Sans font in {FONT_PATHS:?} (Debian: apt-get install fonts-dejavu-core)"
-            )
-        })?;
-    let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-    plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
-        .map_err(|_| anyhow::anyhow!("DejaVu Sans did not load"))?;
-    Ok(())
-}
-
-fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
-    anyhow::anyhow!("{e:?}")
-}
 
 pub fn all(out: &Path, samples: &[Sample]) -> anyhow::Result<()> {
     register_font()?;
