@@ -7,9 +7,7 @@ use interfaces::std_msgs::msg::Header;
 use interfaces::tf2_msgs::msg::TFMessage;
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3 as V3};
 use robot_description::{ARM_JOINTS, RobotDescription, pose_from_urdf};
-
-/// One transform, `parent` → `child`.
-pub use transforms::transform_stamped as transform;
+use transforms::transform_stamped;
 
 /// Every fixed joint of the URDF (`/tf_static`).
 pub fn static_transforms(description: &RobotDescription, stamp: &Time) -> TFMessage {
@@ -19,7 +17,7 @@ pub fn static_transforms(description: &RobotDescription, stamp: &Time) -> TFMess
         .iter()
         .filter(|j| matches!(j.joint_type, urdf_rs::JointType::Fixed))
         .map(|j| {
-            transform(
+            transform_stamped(
                 stamp,
                 &j.parent.link,
                 &j.child.link,
@@ -46,7 +44,7 @@ pub fn arm_transforms(description: &RobotDescription, q: &[f64], stamp: &Time) -
             Translation3::identity(),
             UnitQuaternion::from_axis_angle(&axis, position),
         );
-        transforms.push(transform(
+        transforms.push(transform_stamped(
             stamp,
             &joint.parent.link,
             &joint.child.link,

@@ -15,8 +15,9 @@ use sim::Sim;
 use sim::render::Frame;
 use spectrometer::{Reading, SpectrometerGeometry};
 
-use crate::{Params, Publishers, publish};
 use transforms::transform_stamped;
+
+use crate::{Params, Publishers, publish};
 
 /// The sim's world frame: the robot's base never moves, so odometry is the world.
 pub const WORLD_FRAME: &str = "odom";
