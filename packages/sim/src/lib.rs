@@ -188,8 +188,7 @@ impl Sim {
 
     /// Colour, depth and segmentation from the D435 colour camera.
     pub fn render(&mut self) -> Result<Frame, SimError> {
-        self.renderer()?;
-        let renderer = self.renderer.as_mut().expect("just made");
+        let renderer = renderer_for(&mut self.renderer, &self.model)?;
         let mut frame = renderer.render(&mut self.data, self.camera_id)?;
         self.project_strip(&mut frame)?;
         Ok(frame)
@@ -198,20 +197,6 @@ impl Sim {
     /// Where the renderer spent the last [`Sim::render`]'s time (None before the first).
     pub fn render_times(&self) -> Option<render::RenderTimes> {
         self.renderer.as_ref().map(Renderer::times)
-    }
-
-    /// Leave geoms wholly outside the camera's view out of rendering (on by default; frames are
-    /// the same either way, which the tests check with this switch).
-    pub fn set_render_culling(&mut self, on: bool) -> Result<(), SimError> {
-        self.renderer()?.set_culling(on);
-        Ok(())
-    }
-
-    fn renderer(&mut self) -> Result<&mut Renderer, SimError> {
-        if self.renderer.is_none() {
-            self.renderer = Some(Renderer::new(&self.model, WIDTH, HEIGHT)?);
-        }
-        Ok(self.renderer.as_mut().expect("just made"))
     }
 
     /// The spectrometer's strip of light (25 mm × 3 mm at 20 cm) as the camera sees it: every
@@ -357,6 +342,18 @@ impl RayCaster for SceneRays<'_> {
     }
 }
 
+/// The sim's renderer, made on first use (a borrow of the slot alone, so the sim's data can
+/// be borrowed beside it).
+fn renderer_for<'a>(
+    slot: &'a mut Option<Renderer>,
+    model: &MjModel,
+) -> Result<&'a mut Renderer, SimError> {
+    if slot.is_none() {
+        *slot = Some(Renderer::new(model, WIDTH, HEIGHT)?);
+    }
+    Ok(slot.as_mut().expect("just made"))
+}
+
 /// Convenience for examples: a default world `seed` with the robot at home.
 pub fn default_sim(seed: u64) -> Result<Sim, SimError> {
     Sim::new(seed, &WorldParams::default())
@@ -394,24 +391,35 @@ mod tests {
         }
     }
 
+    /// Arm poses facing the first `n` reachable berries of the world, berry `i` from `rho(i)`
+    /// metres: (berry index, distance, joint positions).
+    fn berry_poses(sim: &Sim, n: usize, rho: impl Fn(usize) -> f64) -> Vec<(usize, f64, [f64; 5])> {
+        sim.world
+            .berries
+            .iter()
+            .enumerate()
+            .filter_map(|(i, b)| {
+                let rho = rho(i);
+                sim.facing(b.widest_centre(), rho).map(|q| (i, rho, q))
+            })
+            .take(n)
+            .collect()
+    }
+
+    fn set_culling(sim: &mut Sim, on: bool) {
+        renderer_for(&mut sim.renderer, &sim.model)
+            .unwrap()
+            .set_culling(on);
+    }
+
     #[test]
     fn the_fast_strip_of_light_lights_exactly_the_pixels_the_exact_transform_does() {
         let mut sim = Sim::new(4, &WorldParams::default()).unwrap();
-        let points: Vec<[f64; 3]> = sim
-            .world
-            .berries
-            .iter()
-            .map(|b| b.widest_centre())
-            .collect();
-        let mut checked = 0;
-        for (i, p) in points.iter().enumerate() {
-            let rho = [0.2, 0.28, 0.35][i % 3];
-            let Some(q) = sim.facing(*p, rho) else {
-                continue;
-            };
+        let poses = berry_poses(&sim, 3, |i| [0.2, 0.28, 0.35][i % 3]);
+        assert_eq!(poses.len(), 3, "reachable berries");
+        for (i, rho, q) in poses {
             sim.set_arm_positions(&q);
-            sim.renderer().unwrap();
-            let renderer = sim.renderer.as_mut().unwrap();
+            let renderer = renderer_for(&mut sim.renderer, &sim.model).unwrap();
             let plain = renderer.render(&mut sim.data, sim.camera_id).unwrap();
             let (mut fast, mut naive) = (plain.clone(), plain.clone());
             sim.project_strip(&mut fast).unwrap();
@@ -427,11 +435,33 @@ mod tests {
                 lit > 100,
                 "berry {i} from {rho} m: the strip lit only {lit} bytes"
             );
-            checked += 1;
-            if checked == 3 {
-                return;
-            }
         }
-        panic!("only {checked} reachable berries");
+    }
+
+    /// Culling must not change the robot's own frames (the render tests check free cameras).
+    #[test]
+    fn culling_leaves_the_robots_own_camera_frames_unchanged() {
+        // The start pose of three worlds (the node's first frames).
+        for seed in 1..=3 {
+            let mut sim = Sim::new(seed, &WorldParams::default()).unwrap();
+            let culled = sim.render().unwrap();
+            set_culling(&mut sim, false);
+            assert!(
+                culled == sim.render().unwrap(),
+                "world {seed}, start pose: frames differ"
+            );
+        }
+        let mut sim = Sim::new(4, &WorldParams::default()).unwrap();
+        // Near (the inspection approach) and far (the overview).
+        let poses = berry_poses(&sim, 4, |i| if i % 2 == 0 { 0.28 } else { 0.45 });
+        assert_eq!(poses.len(), 4, "reachable poses");
+        for (i, rho, q) in poses {
+            sim.set_arm_positions(&q);
+            set_culling(&mut sim, true);
+            let culled = sim.render().unwrap();
+            set_culling(&mut sim, false);
+            let all = sim.render().unwrap();
+            assert!(culled == all, "berry {i} from {rho} m: frames differ");
+        }
     }
 }

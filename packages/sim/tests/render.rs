@@ -106,7 +106,8 @@ fn rendered_depth_on_a_berry_agrees_with_a_ray() {
 
 /// Culling geoms outside the view must not change a single byte: seeded cameras all over the
 /// aisle, looking at the plants from near and far, at two fields of view and two aspect ratios
-/// (geoms straddling every frustum side), and the robot's own D435 in the node's full scene.
+/// (geoms straddling every frustum side); the robot's own D435 is checked in the sim's unit
+/// tests.
 #[test]
 fn culling_geoms_outside_the_view_leaves_every_frame_unchanged() {
     use rand::{Rng, SeedableRng};
@@ -163,44 +164,4 @@ fn culling_geoms_outside_the_view_leaves_every_frame_unchanged() {
             );
         }
     }
-}
-
-#[test]
-fn culling_leaves_the_robots_own_camera_frames_unchanged() {
-    // The start pose of three worlds (the node's first frames).
-    for seed in 1..=3 {
-        let mut sim = sim::Sim::new(seed, &sim::world::WorldParams::default()).unwrap();
-        let culled = sim.render().unwrap();
-        sim.set_render_culling(false).unwrap();
-        assert!(
-            culled == sim.render().unwrap(),
-            "world {seed}, start pose: frames differ"
-        );
-    }
-    let mut sim = sim::Sim::new(4, &sim::world::WorldParams::default()).unwrap();
-    let points: Vec<[f64; 3]> = sim
-        .world
-        .berries
-        .iter()
-        .map(|b| b.widest_centre())
-        .collect();
-    let mut poses = 0;
-    for (i, p) in points.iter().enumerate() {
-        if poses == 4 {
-            break;
-        }
-        // Near (the inspection approach) and far (the overview).
-        let rho = if i % 2 == 0 { 0.28 } else { 0.45 };
-        let Some(q) = sim.facing(*p, rho) else {
-            continue;
-        };
-        sim.set_arm_positions(&q);
-        sim.set_render_culling(true).unwrap();
-        let culled = sim.render().unwrap();
-        sim.set_render_culling(false).unwrap();
-        let all = sim.render().unwrap();
-        assert!(culled == all, "berry {i} from {rho} m: frames differ");
-        poses += 1;
-    }
-    assert_eq!(poses, 4, "reachable poses");
 }
