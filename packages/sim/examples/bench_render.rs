@@ -28,13 +28,7 @@ fn main() {
     let mut window_start = start;
     for i in 0..frames {
         std::hint::black_box(renderer.render(&mut data, 0).expect("render"));
-        let t = renderer.times();
-        parts.update += t.update;
-        parts.lookup += t.lookup;
-        parts.render += t.render;
-        parts.render_segment += t.render_segment;
-        parts.read += t.read;
-        parts.convert += t.convert;
+        parts += renderer.times();
         if (i + 1) % 50 == 0 {
             windows.push(50.0 / window_start.elapsed().as_secs_f64());
             window_start = Instant::now();
@@ -73,18 +67,13 @@ fn main() {
     let mut sim = sim::Sim::new(1, &WorldParams::default()).expect("sim");
     sim.render().expect("warm-up");
     let n = frames.min(200);
-    let (mut in_renderer, mut parts, start) =
-        (Duration::ZERO, RenderTimes::default(), Instant::now());
+    let (mut parts, start) = (RenderTimes::default(), Instant::now());
     for _ in 0..n {
         std::hint::black_box(sim.render().expect("render"));
-        let t = sim.render_times().expect("rendered");
-        in_renderer += t.update + t.lookup + t.render + t.render_segment + t.read + t.convert;
-        parts.render += t.render;
-        parts.render_segment += t.render_segment;
-        parts.read += t.read;
-        parts.convert += t.convert;
+        parts += sim.render_times().expect("rendered");
     }
     let secs = start.elapsed().as_secs_f64();
+    let in_renderer = parts.total();
     println!(
         "robot D435 through Sim::render (strip of light included): {:.1} frames/s ({:.2} ms/frame: renderer {:.2} ms, strip {:.2} ms)",
         n as f64 / secs,

@@ -47,6 +47,24 @@ pub struct RenderTimes {
     pub convert: Duration,
 }
 
+impl RenderTimes {
+    /// The whole frame inside [`Renderer::render`].
+    pub fn total(&self) -> Duration {
+        self.update + self.lookup + self.render + self.render_segment + self.read + self.convert
+    }
+}
+
+impl std::ops::AddAssign for RenderTimes {
+    fn add_assign(&mut self, t: RenderTimes) {
+        self.update += t.update;
+        self.lookup += t.lookup;
+        self.render += t.render;
+        self.render_segment += t.render_segment;
+        self.read += t.read;
+        self.convert += t.convert;
+    }
+}
+
 pub struct Renderer {
     // Field order is drop order: MuJoCo's GL objects go before the context that owns them.
     scene: MjvScene,
