@@ -4,6 +4,7 @@ and berries at the confidence threshold, are not."""
 
 import copy
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -130,6 +131,8 @@ def test_committed_expected_outputs_are_well_formed():
     bags = HERE.parents[1] / "bags"
     files = sorted(bags.glob("*.expected.json"))
     if not files:
+        if os.environ.get("BAG_REPLAY_REQUIRE") == "1":
+            pytest.fail("no expected outputs in bags/")
         pytest.skip("no expected outputs yet")
     for p in files:
         e = json.loads(p.read_text())

@@ -75,6 +75,8 @@ def test_sample_matches_rosbags(typestore, item):
 def test_script_exit_code():
     """The command-line script agrees (exit 0 iff every sample is OK)."""
     if not SAMPLES:
+        if os.environ.get("CDR_REQUIRE_SAMPLES") == "1":
+            pytest.fail("no samples")
         pytest.skip("no samples")
     rc = check_cdr.main([str(SAMPLES_PATH)])
     assert rc == 0, f"check_cdr.py {SAMPLES_PATH} exited {rc} (see its FAIL lines above)"

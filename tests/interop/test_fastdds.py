@@ -235,7 +235,10 @@ def fixture(peer_bin, tmp_path_factory):
         exe = REPO / exe
         cmd[0] = str(exe)
     if not exe.is_file():
-        pytest.skip(f"interop fixture not built: {exe} (set INTEROP_FIXTURE or build packages/interop_fixture)")
+        msg = f"interop fixture not built: {exe} (set INTEROP_FIXTURE or build packages/interop_fixture)"
+        if os.environ.get("INTEROP_REQUIRE_FIXTURE") == "1":
+            pytest.fail(msg)
+        pytest.skip(msg)
     domain = free_domain_id()
     log_dir = tmp_path_factory.mktemp("fastdds_interop")
     log_path = log_dir / "interop_fixture.log"
@@ -647,7 +650,10 @@ def test_self_cdr_samples(peer_bin, tmp_path):
     """Every Rust-encoded sample of a type the peer declares decodes with the hand-written IDL and
     re-encodes to the same bytes; the decoded values of the main types equal the sample's."""
     if not CDR_SAMPLES.is_file():
-        pytest.skip(f"{CDR_SAMPLES} not built (cargo build -p interfaces --example cdr_samples)")
+        msg = f"{CDR_SAMPLES} not built (cargo build -p interfaces --example cdr_samples)"
+        if os.environ.get("CDR_REQUIRE_SAMPLES") == "1":
+            pytest.fail(msg)
+        pytest.skip(msg)
     out = tmp_path / "cdr.jsonl"
     subprocess.run([str(CDR_SAMPLES), str(out)], check=True, capture_output=True, timeout=120)
     samples = [json.loads(line) for line in out.read_text().splitlines() if line.strip()]

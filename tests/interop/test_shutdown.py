@@ -15,6 +15,8 @@ FIXTURE = os.environ.get("INTEROP_FIXTURE", str(REPO / "target/debug/interop_fix
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_clean_shutdown(sig):
     if not Path(FIXTURE.split()[0]).exists():
+        if os.environ.get("INTEROP_REQUIRE_FIXTURE") == "1":
+            pytest.fail(f"{FIXTURE} not built")
         pytest.skip(f"{FIXTURE} not built")
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(221, 232)))
     proc = subprocess.Popen([FIXTURE, "--ros-args", "-r", "__node:=shutdown_probe"], env=env,

@@ -196,8 +196,12 @@ def test_sim_launch_file_dry_run():
     assert "sim: " in out and "__node:=sim" in out and "-p seed:=7" in out, out
 
 
-@pytest.mark.skipif(not SIM_NODE.is_file(), reason=f"{SIM_NODE} not built (cargo build -p sim_node)")
 def test_sim_launch_starts_and_stops_the_simulator():
+    if not SIM_NODE.is_file():
+        msg = f"{SIM_NODE} not built (cargo build -p sim_node)"
+        if os.environ.get("SIM_REQUIRE_NODE") == "1":
+            pytest.fail(msg)
+        pytest.skip(msg)
     proc = start(REPO / "config" / "sim.launch.yaml")
     deadline = time.monotonic() + 90
     # The node logs to stderr; read it until the world is built.

@@ -149,7 +149,7 @@ def test_detections_find_the_berries_the_sim_shows(stack, outputs):
     key = (d.header.stamp.sec, d.header.stamp.nanosec)
     g = truths.get(key)
     if g is None:
-        pytest.skip("no ground truth with the detections' stamp arrived (reader matched late)")
+        pytest.skip("no ground truth with the detections' stamp arrived (reader matched late)")  # not a missing prerequisite
     big = max(g.berries, key=lambda b: b.visible_pixels)
     cx, cy = big.bbox.x_offset + big.bbox.width / 2, big.bbox.y_offset + big.bbox.height / 2
     hits = [x for x in d.detections
@@ -173,7 +173,7 @@ def test_widest_regions_land_on_the_true_widest_region(stack, outputs):
     key = (r.header.stamp.sec, r.header.stamp.nanosec)
     g = truths.get(key)
     if g is None:
-        pytest.skip("no ground truth with the regions' stamp")
+        pytest.skip("no ground truth with the regions' stamp")  # not a missing prerequisite
     # The berry the sim faces (start_facing_berry:=2); another one can look bigger.
     big = next((b for b in g.berries if b.berry_id == FACED_BERRY), None)
     assert big is not None, f"berry {FACED_BERRY} not in the ground truth: {[b.berry_id for b in g.berries]}"

@@ -45,7 +45,7 @@ impl Default for Params {
             backend: "emulated".into(),
             urdf: String::new(),
             publish_robot_description: true,
-            initial_positions: vec![0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0],
+            initial_positions: robot_description::HOME.to_vec(),
             rate_hz: 100.0,
             joint_state_rate_hz: 50.0,
             path_tolerance: 0.2,

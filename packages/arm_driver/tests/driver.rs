@@ -13,10 +13,8 @@ use interfaces::control_msgs::action::{
 use interfaces::sensor_msgs::msg::JointState;
 use interfaces::trajectory_msgs::msg::{JointTrajectory, JointTrajectoryPoint};
 use node_runtime::{ActionClient, GoalState, NoParams, Node, QosClass, Subscription};
-use robot_description::ARM_JOINTS;
+use robot_description::{ARM_JOINTS, HOME};
 use trajectory::secs_to_duration;
-
-const HOME: [f64; 5] = [0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0];
 
 fn domain() -> String {
     // Distinct per test process (nextest runs each test in its own) and apart from others'.

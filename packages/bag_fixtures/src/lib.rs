@@ -34,9 +34,7 @@ pub const WORLD_FRAME: &str = "odom";
 pub const START_NS: u64 = 1_765_000_000_000_000_000;
 /// 30 Hz, as the D435 streams.
 pub const FRAME_PERIOD_NS: u64 = 33_333_333;
-/// The D435's usable depth range; outside it reads 0, as the sensor does.
-const DEPTH_MIN_M: f32 = 0.1;
-const DEPTH_MAX_M: f32 = 10.0;
+use camera::{D435_DEPTH_MAX_M as DEPTH_MAX_M, D435_DEPTH_MIN_M as DEPTH_MIN_M};
 
 #[derive(Debug, thiserror::Error)]
 pub enum FixtureError {

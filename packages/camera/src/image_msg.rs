@@ -179,6 +179,11 @@ pub fn rgb8_image(
     })
 }
 
+/// The D435's depth range as the sim and the bag fixtures publish it: nearer or farther
+/// reads 0 (no return), as the camera's does.
+pub const D435_DEPTH_MIN_M: f32 = 0.1;
+pub const D435_DEPTH_MAX_M: f32 = 10.0;
+
 /// Metres to a RealSense depth count: millimetres rounded to nearest, 0 (no data) when the
 /// value is NaN / infinite, outside `[min_m, max_m]`, or does not fit in 1..=65535 mm.
 pub fn depth_m_to_mm(depth_m: f32, min_m: f32, max_m: f32) -> u16 {

@@ -25,8 +25,8 @@ pub use compress::{
 };
 pub use error::ImageError;
 pub use image_msg::{
-    DEPTH_UNIT_M, DecodedImage, Encoding, Pixels, check_layout, decode_image, depth_16uc1_mm,
-    depth_m_to_mm, rgb8_image,
+    D435_DEPTH_MAX_M, D435_DEPTH_MIN_M, DEPTH_UNIT_M, DecodedImage, Encoding, Pixels, check_layout,
+    decode_image, depth_16uc1_mm, depth_m_to_mm, rgb8_image,
 };
 pub use intrinsics::{D435_COLOR_FOVY_DEG, Intrinsics, PLUMB_BOB};
 pub use noise::{

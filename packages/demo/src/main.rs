@@ -18,6 +18,7 @@ use interfaces::strawberry_interfaces::action::{Inspect, Inspect_Goal, Inspect_R
 use interfaces::strawberry_interfaces::msg::BerryInspection;
 use node_runtime::action_client::{ActionClient, GoalState};
 use node_runtime::{NoParams, Node, QosClass};
+use vision::class_name;
 
 #[derive(Parser, Debug)]
 #[command(about = "Send an /inspect goal, follow it, print the per-berry table and write a report")]
@@ -43,7 +44,6 @@ struct Cli {
     ros_args: Vec<String>,
 }
 
-const CLASSES: [&str; 3] = ["ripe", "unripe", "affected"];
 const OUTCOMES: [&str; 6] = [
     "succeeded",
     "unreachable",
@@ -195,10 +195,6 @@ fn main() -> anyhow::Result<()> {
         anyhow::bail!("the goal ended with status {status}");
     }
     Ok(())
-}
-
-fn class_name(c: u8) -> &'static str {
-    CLASSES.get(c as usize).copied().unwrap_or("?")
 }
 
 fn outcome_name(o: u8) -> &'static str {

@@ -12,11 +12,12 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use camera::{Intrinsics, Pixels, decode_image};
 use clap::Parser;
-use detector::sync::{Event, Synchronizer};
+use detector::sync::{Event, FrameHistory, Pairing, Synchronizer};
 use detector::{Detection, Detector, Frame, output};
 use interfaces::sensor_msgs::msg::{CameraInfo, Image};
 use interfaces::std_msgs::msg::Header;
 use interfaces::strawberry_interfaces::msg::StrawberryDetectionArray;
+use interfaces::tf2_msgs::msg::TFMessage;
 use interfaces::visualization_msgs::msg::MarkerArray;
 use node_runtime::{Node, NodeParams, QosClass};
 use serde::{Deserialize, Serialize};
@@ -37,6 +38,14 @@ struct Params {
     sync_tolerance_ms: f64,
     /// How long (in stamps) a colour frame waits for its depth.
     max_wait_ms: f64,
+    /// When a colour frame's depth was lost (best-effort images on a lossy network), the
+    /// nearest depth frame within this may stand in for it...
+    sync_window_ms: f64,
+    /// ...if the camera moved less than this between the two stamps (TF in fixed_frame; a
+    /// point 0.3 m in front of the camera).
+    max_camera_motion_m: f64,
+    /// A frame that does not move with the camera, for the stand-in check.
+    fixed_frame: String,
     /// Pair colour with depth even for RGB models, for 3D centroids.
     use_depth: bool,
     publish_debug_image: bool,
@@ -55,6 +64,9 @@ impl Default for Params {
             camera_info_topic: "/camera/camera/color/camera_info".into(),
             sync_tolerance_ms: 5.0,
             max_wait_ms: 300.0,
+            sync_window_ms: 500.0,
+            max_camera_motion_m: 0.002,
+            fixed_frame: "base_link".into(),
             use_depth: true,
             publish_debug_image: true,
             publish_markers: true,
@@ -73,6 +85,12 @@ impl NodeParams for Params {
         if self.sync_tolerance_ms < 0.0 || self.max_wait_ms <= 0.0 {
             return Err("sync_tolerance_ms must be >= 0 and max_wait_ms > 0".into());
         }
+        if self.sync_window_ms < self.sync_tolerance_ms {
+            return Err("sync_window_ms must be >= sync_tolerance_ms".into());
+        }
+        if !(self.max_camera_motion_m >= 0.0 && self.max_camera_motion_m.is_finite()) {
+            return Err("max_camera_motion_m must be a finite number >= 0".into());
+        }
         Ok(())
     }
     fn descriptions() -> &'static [(&'static str, &'static str)] {
@@ -90,6 +108,14 @@ impl NodeParams for Params {
             (
                 "use_depth",
                 "pair depth with RGB models too, for 3D centroids",
+            ),
+            (
+                "sync_window_ms",
+                "a lost depth frame may be stood in for by the nearest within this, if the camera was still (TF)",
+            ),
+            (
+                "max_camera_motion_m",
+                "largest camera motion between a colour frame and a stand-in depth frame",
             ),
         ]
     }
@@ -261,6 +287,7 @@ fn stamp_ns(h: &Header) -> i64 {
 /// Counts of what went wrong, logged every few seconds so a bad stream does not flood the log.
 #[derive(Default)]
 struct Faults {
+    stood_in: u64,
     bad_color: u64,
     bad_depth: u64,
     unpaired: u64,
@@ -295,6 +322,11 @@ fn run_node() -> anyhow::Result<()> {
         node.publisher::<StrawberryDetectionArray>("/strawberry/detections", QosClass::Reliable)?;
     let debug_pub = node.publisher::<Image>("/strawberry/debug_image", QosClass::SensorData)?;
     let markers_pub = node.publisher::<MarkerArray>("/strawberry/markers", QosClass::Reliable)?;
+    let tf_sub = node.subscription::<TFMessage>("/tf", QosClass::Tf)?;
+    let tf_static_sub = node.subscription::<TFMessage>("/tf_static", QosClass::Latched)?;
+    let mut tf = transforms::TfBuffer::new(10.0, 0.2);
+    // Depth frames already paired or given up stay here, to stand in for a lost one.
+    let mut recent_depths: FrameHistory<Image> = FrameHistory::new(DEPTH_FRAMES_KEPT);
 
     let wait_for_depth = detector.needs_depth() || params.use_depth;
     let mut sync: Synchronizer<Image, Image> = Synchronizer::new(
@@ -310,6 +342,12 @@ fn run_node() -> anyhow::Result<()> {
     while node.ok() {
         let mut events = Vec::new();
         let mut idle = true;
+        while let Ok(Some((m, _))) = tf_static_sub.take() {
+            tf.insert_all(&m.transforms, true);
+        }
+        while let Ok(Some((m, _))) = tf_sub.take() {
+            tf.insert_all(&m.transforms, false);
+        }
         loop {
             match info_sub.take() {
                 Ok(Some((info, _))) => {
@@ -335,6 +373,9 @@ fn run_node() -> anyhow::Result<()> {
             match depth_sub.take() {
                 Ok(Some((img, _))) => {
                     idle = false;
+                    if wait_for_depth {
+                        recent_depths.push(stamp_ns(&img.header), img.clone());
+                    }
                     events.extend(sync.push_depth(stamp_ns(&img.header), img));
                 }
                 Ok(None) => break,
@@ -365,6 +406,14 @@ fn run_node() -> anyhow::Result<()> {
             let started = Instant::now();
             let (color, depth) = match event {
                 Event::Paired(c, d) => (c, Some(d)),
+                Event::Alone(c) if wait_for_depth => {
+                    let params = node.params().get();
+                    let stand_in = stand_in_depth(&c, &recent_depths, &tf, &params);
+                    if stand_in.is_some() {
+                        faults.stood_in += 1;
+                    }
+                    (c, stand_in)
+                }
                 Event::Alone(c) => (c, None),
             };
             match process(
@@ -410,13 +459,14 @@ fn run_node() -> anyhow::Result<()> {
         if last_report.elapsed() > Duration::from_secs(10) {
             let secs = last_report.elapsed().as_secs_f64();
             tracing::info!(
-                "{:.1} frames/s processed ({:.0} ms each); skipped: {} bad colour, {} bad depth, {} without depth, {} camera_info problems, {} failed, {} dropped to keep up",
+                "{:.1} frames/s processed ({:.0} ms each; {} with a neighbouring depth frame standing in for a lost one); skipped: {} bad colour, {} bad depth, {} without depth, {} camera_info problems, {} failed, {} dropped to keep up",
                 processed as f64 / secs,
                 if processed > 0 {
                     busy.as_secs_f64() * 1e3 / processed as f64
                 } else {
                     0.0
                 },
+                faults.stood_in,
                 faults.bad_color,
                 faults.bad_depth,
                 faults.unpaired,
@@ -433,6 +483,37 @@ fn run_node() -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// Depth frames kept to stand in for a lost one (half a second at 30 Hz).
+const DEPTH_FRAMES_KEPT: usize = 16;
+
+/// The nearest recent depth frame that may stand in for `color`'s lost one: within the
+/// window, from a camera that moved less than `max_camera_motion_m` in between (TF).
+fn stand_in_depth(
+    color: &Image,
+    recent: &FrameHistory<Image>,
+    tf: &transforms::TfBuffer,
+    params: &Params,
+) -> Option<Image> {
+    let stamp = stamp_ns(&color.header);
+    let pairing = Pairing {
+        tolerance_ns: (params.sync_tolerance_ms * 1e6) as i64,
+        window_ns: (params.sync_window_ms * 1e6) as i64,
+    };
+    let still = |other: i64| {
+        tf.motion_between(
+            &params.fixed_frame,
+            &color.header.frame_id,
+            (stamp, other),
+            0.3,
+        )
+        .is_ok_and(|m| m <= params.max_camera_motion_m)
+    };
+    pairing
+        .candidates(stamp, recent.iter(), still)
+        .first()
+        .map(|(_, d)| (*d).clone())
 }
 
 /// Runs the model on one frame; `Ok(None)` when the frame was rightly skipped (and counted).

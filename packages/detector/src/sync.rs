@@ -105,11 +105,124 @@ impl<C, D> Synchronizer<C, D> {
     }
 }
 
+/// Which frame of another stream goes with a frame of stamp `stamp` when the one of the same
+/// capture may have been lost (best-effort images on a lossy network): the same capture if it
+/// is there, otherwise the nearest one within a window, but only from a camera that did not
+/// move between the two stamps, so that a stand-in never puts a berry where it was not.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pairing {
+    /// Stamps this close are one capture (the RealSense wrapper gives aligned depth its colour
+    /// frame's stamp; other drivers come within a few milliseconds).
+    pub tolerance_ns: i64,
+    /// A frame this close may stand in for a lost one when the camera was still.
+    pub window_ns: i64,
+}
+
+impl Pairing {
+    /// The frames to try for `stamp`, best first: those within the tolerance, nearest first,
+    /// then those within the window whose stamp `still` accepts, nearest first.
+    pub fn candidates<'a, T>(
+        &self,
+        stamp: i64,
+        frames: impl IntoIterator<Item = (i64, &'a T)>,
+        still: impl Fn(i64) -> bool,
+    ) -> Vec<(i64, &'a T)> {
+        let mut near: Vec<(i64, &T)> = frames
+            .into_iter()
+            .filter(|(s, _)| {
+                let d = (s - stamp).abs();
+                d <= self.tolerance_ns || (d <= self.window_ns && still(*s))
+            })
+            .collect();
+        // Same capture first, then by distance; ties: the older frame (it is complete).
+        near.sort_by_key(|(s, _)| {
+            let d = (s - stamp).abs();
+            (d > self.tolerance_ns, d, *s)
+        });
+        near
+    }
+}
+
+/// The last frames of one stream by stamp, for [`Pairing::candidates`].
+#[derive(Debug)]
+pub struct FrameHistory<T> {
+    frames: VecDeque<(i64, T)>,
+    capacity: usize,
+}
+
+impl<T> FrameHistory<T> {
+    pub fn new(capacity: usize) -> Self {
+        FrameHistory {
+            frames: VecDeque::new(),
+            capacity: capacity.max(1),
+        }
+    }
+
+    pub fn push(&mut self, stamp_ns: i64, frame: T) {
+        self.frames.push_back((stamp_ns, frame));
+        while self.frames.len() > self.capacity {
+            self.frames.pop_front();
+        }
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = (i64, &T)> {
+        self.frames.iter().map(|(s, f)| (*s, f))
+    }
+
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// Stamp of the newest frame.
+    pub fn newest(&self) -> Option<i64> {
+        self.frames.back().map(|(s, _)| *s)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     const MS: i64 = 1_000_000;
+
+    #[test]
+    fn the_same_capture_wins_then_the_nearest_still_neighbour() {
+        let pairing = Pairing {
+            tolerance_ns: 5 * MS,
+            window_ns: 500 * MS,
+        };
+        let mut h = FrameHistory::new(4);
+        for (s, name) in [(0, "a"), (100, "b"), (133, "c"), (300, "d"), (900, "e")] {
+            h.push(s * MS, name);
+        }
+        assert_eq!(h.len(), 4, "the oldest frame is dropped");
+        fn names(v: Vec<(i64, &&'static str)>) -> Vec<&'static str> {
+            v.into_iter().map(|(_, n)| *n).collect()
+        }
+        // The same capture first, even though others are still.
+        assert_eq!(
+            names(pairing.candidates(134 * MS, h.iter(), |_| true)),
+            ["c", "b", "d"]
+        );
+        // Lost: the nearest neighbours within the window, if the camera was still; of two
+        // as near, the older first.
+        assert_eq!(
+            names(pairing.candidates(200 * MS, h.iter(), |_| true)),
+            ["c", "b", "d"]
+        );
+        // A moving camera: no stand-in at all.
+        assert!(pairing.candidates(200 * MS, h.iter(), |_| false).is_empty());
+        // Still only since 250 ms: the frames before that are refused.
+        assert_eq!(
+            names(pairing.candidates(280 * MS, h.iter(), |s| s >= 250 * MS)),
+            ["d"]
+        );
+        assert_eq!(h.newest(), Some(900 * MS));
+    }
 
     #[test]
     fn depth_before_or_after_colour_pairs_by_stamp() {

@@ -347,11 +347,7 @@ impl Kinematics {
                 "the spectrometer front is not on the wrist roll axis".into(),
             ));
         }
-        let projector_below_camera = description
-            .fixed_transform(frames::CAMERA_COLOR_OPTICAL_FRAME, frames::PROJECTOR_FRAME)
-            .map_err(desc)?
-            .translation
-            .y;
+        let projector_below_camera = description.projector_below_camera().map_err(desc)?;
         Ok(Kinematics {
             projector_below_camera,
             camera: tip(Tip::Camera)?,

@@ -32,7 +32,7 @@ use vision::widest::{CROP_SIZE, ExpandedBox, contour_max_of_mask};
 use vision::yolo::DecodeConfig;
 use widest_region::Regressor;
 
-const CLASSES: [&str; 3] = ["ripe", "unripe", "affected"];
+use vision::CLASS_NAMES as CLASSES;
 
 #[derive(Parser, Debug)]
 #[command(about = "Thesis Tables 6.1-6.4 on simulated test scenes, and the perception speed bench")]

@@ -106,6 +106,10 @@ pub mod sensor_geometry {
     pub const CAMERA_ABOVE_AXIS: f64 = 0.055;
 }
 
+/// The arm's home pose (ARM_JOINTS order): folded, the camera level and facing forward
+/// (j3 at 90°). The sim starts there and returns there on reset; the arm driver starts there.
+pub const HOME: [f64; 5] = [0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0];
+
 /// Everything that can go wrong, in one enum.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -562,6 +566,16 @@ impl RobotDescription {
     /// (e.g. `tool0` → `camera_color_optical_frame`); [`Error::NotFixed`] otherwise.
     pub fn fixed_transform(&self, from: &str, to: &str) -> Result<Isometry3<f64>> {
         self.relative(from, to, None)
+    }
+
+    /// How far the strip-of-light projector's axis lies below the colour camera's optical
+    /// centre (optical y, down), metres: the one source of the offset that facing a berry,
+    /// the grid scan and the accuracy model's view crop all use.
+    pub fn projector_below_camera(&self) -> Result<f64> {
+        Ok(self
+            .fixed_transform(frames::CAMERA_COLOR_OPTICAL_FRAME, frames::PROJECTOR_FRAME)?
+            .translation
+            .y)
     }
 
     /// Pose of `frame` in `tool0` (the flange), for frames of the sensor head.

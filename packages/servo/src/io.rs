@@ -12,7 +12,9 @@ use interfaces::std_msgs::msg::Header;
 use interfaces::strawberry_interfaces::action::{
     Inspect, Inspect_Feedback, Inspect_Goal, Inspect_Result,
 };
-use interfaces::strawberry_interfaces::msg::{SpectrometerReading, WidestRegionArray};
+use interfaces::strawberry_interfaces::msg::{
+    SpectrometerReading, StrawberryDetectionArray, WidestRegionArray,
+};
 use interfaces::trajectory_msgs::msg::{JointTrajectory, JointTrajectoryPoint};
 use kinematics::Kinematics;
 use nalgebra::Vector3;
@@ -20,7 +22,7 @@ use node_runtime::{
     ActionClient, ActionEvent, ActionServer, GoalId, GoalState, Node, QosClass, Subscription,
 };
 use robot_description::{ARM_JOINTS, ArmJoints};
-use servoing::{Observation, ServoError, VIEW_SIDE, View};
+use servoing::{Observation, ServoError, View};
 
 use crate::Params;
 
@@ -55,10 +57,13 @@ pub struct Io {
     arm: ActionClient<FollowJointTrajectory>,
     regions: Subscription<WidestRegionArray>,
     regions_latest: Option<(Instant, WidestRegionArray)>,
+    /// Only to tell, when no widest regions come, whether the detector went silent too.
+    detections: Subscription<StrawberryDetectionArray>,
+    detections_at: Option<Instant>,
     joints: Subscription<JointState>,
     q: Option<ArmJoints>,
     image: Subscription<Image>,
-    image_latest: Option<Image>,
+    image_latest: Option<(Instant, Image)>,
     depth: Subscription<Image>,
     /// The last few aligned depth frames, to pair with the colour frame by stamp.
     depth_recent: std::collections::VecDeque<Image>,
@@ -98,6 +103,38 @@ fn wait(seconds: f64) -> Duration {
     Duration::from_secs_f64(seconds.max(0.0))
 }
 
+/// "3.2 s ago", or `otherwise` when it never happened.
+fn since(at: Option<Instant>, otherwise: &str) -> String {
+    at.map_or(otherwise.to_string(), |at| {
+        format!("{:.1} s ago", at.elapsed().as_secs_f64())
+    })
+}
+
+/// The valid berries of a widest-region set in base_link.
+fn usable_targets(m: &WidestRegionArray) -> Vec<Target> {
+    m.regions
+        .iter()
+        .filter(|r| r.valid)
+        .filter(|r| {
+            let frame = &r.point_base.header.frame_id;
+            let ok = frame.is_empty() || frame == "base_link";
+            if !ok {
+                tracing::warn!("widest region in frame {frame}, not base_link: skipped");
+            }
+            ok
+        })
+        .map(|r| Target {
+            track_id: r.track_id,
+            class_id: r.class_id,
+            point: [
+                r.point_base.point.x,
+                r.point_base.point.y,
+                r.point_base.point.z,
+            ],
+        })
+        .collect()
+}
+
 impl Io {
     pub fn new(
         mut node: Node<Params>,
@@ -110,6 +147,7 @@ impl Io {
             "/arm_controller/follow_joint_trajectory",
         )?;
         let regions = node.subscription("/strawberry/widest_regions", QosClass::Reliable)?;
+        let detections = node.subscription("/strawberry/detections", QosClass::Reliable)?;
         let joints = node.subscription("/joint_states", QosClass::Reliable)?;
         let image = node.subscription("/camera/camera/color/image_raw", QosClass::SensorData)?;
         let depth = node.subscription(
@@ -131,6 +169,8 @@ impl Io {
             arm,
             regions,
             regions_latest: None,
+            detections,
+            detections_at: None,
             joints,
             q: None,
             image,
@@ -173,6 +213,13 @@ impl Io {
             }
         }
         loop {
+            match self.detections.take() {
+                Ok(Some(_)) => self.detections_at = Some(Instant::now()),
+                Ok(None) => break,
+                Err(e) => self.bad("detections", e),
+            }
+        }
+        loop {
             match self.joints.take() {
                 Ok(Some((m, _))) => {
                     // Joint states may list joints in any order, or other joints too.
@@ -196,7 +243,7 @@ impl Io {
         }
         loop {
             match self.image.take() {
-                Ok(Some((m, _))) => self.image_latest = Some(m),
+                Ok(Some((m, _))) => self.image_latest = Some((Instant::now(), m)),
                 Ok(None) => break,
                 Err(e) => self.bad("image", e),
             }
@@ -359,8 +406,12 @@ impl Io {
         true
     }
 
-    /// A reading taken after the arm has settled.
-    pub fn fresh_reading(&mut self, settle: f64, timeout: f64) -> Option<SpectrometerReading> {
+    /// A reading taken after the arm has settled; the error names what went silent.
+    pub fn fresh_reading(
+        &mut self,
+        settle: f64,
+        timeout: f64,
+    ) -> Result<SpectrometerReading, String> {
         let after = Instant::now() + wait(settle);
         let until = after + wait(timeout);
         while Instant::now() < until {
@@ -368,109 +419,138 @@ impl Io {
             if let Some((at, r)) = &self.reading_latest
                 && *at >= after
             {
-                return Some(r.clone());
+                return Ok(r.clone());
             }
             std::thread::sleep(Duration::from_millis(5));
         }
-        None
+        Err(format!(
+            "spectrometer: no /spectrometer/reading within {timeout} s after the move (last {})",
+            since(self.reading_latest.as_ref().map(|(at, _)| *at), "never")
+        ))
     }
 
-    /// The berries of the first widest-region message to arrive from now (empty after
-    /// `timeout`): invalid regions and other frames are left out.
-    pub fn observe_now(&mut self, timeout: f64) -> Vec<Target> {
+    /// The berries of the first widest-region set from now with at least one valid region in
+    /// base_link (sets where every berry lacks depth, TF or camera_info are waited past: a
+    /// lost frame must not end an inspection); after `timeout` the error names the input
+    /// that went silent or the reason the sets were unusable.
+    pub fn observe_now(&mut self, timeout: f64) -> Result<Vec<Target>, ServoError> {
         let after = Instant::now();
         let until = after + wait(timeout);
+        let mut seen = 0usize;
+        let mut last_reason = String::new();
+        let mut last_counted: Option<Instant> = None;
         while Instant::now() < until {
             self.pump();
             if let Some((at, m)) = &self.regions_latest
                 && *at >= after
+                && last_counted != Some(*at)
             {
-                return m
-                    .regions
-                    .iter()
-                    .filter(|r| r.valid)
-                    .filter(|r| {
-                        let frame = &r.point_base.header.frame_id;
-                        let ok = frame.is_empty() || frame == "base_link";
-                        if !ok {
-                            tracing::warn!(
-                                "widest region in frame {frame}, not base_link: skipped"
-                            );
-                        }
-                        ok
-                    })
-                    .map(|r| Target {
-                        track_id: r.track_id,
-                        class_id: r.class_id,
-                        point: [
-                            r.point_base.point.x,
-                            r.point_base.point.y,
-                            r.point_base.point.z,
-                        ],
-                    })
-                    .collect();
+                last_counted = Some(*at);
+                seen += 1;
+                let targets = usable_targets(m);
+                if !targets.is_empty() || m.regions.is_empty() {
+                    return Ok(targets);
+                }
+                if let Some(r) = m.regions.iter().find(|r| !r.valid) {
+                    last_reason = r.invalid_reason.clone();
+                }
             }
             std::thread::sleep(Duration::from_millis(5));
         }
-        tracing::warn!("no widest regions within {timeout} s");
-        Vec::new()
+        let why = if seen > 0 {
+            format!(
+                "{seen} widest-region sets in {timeout} s, none with a usable berry (last: {last_reason})"
+            )
+        } else if self.detections_at.is_some_and(|at| at >= after) {
+            format!(
+                "no /strawberry/widest_regions within {timeout} s although detections arrive (widest_region silent)"
+            )
+        } else {
+            format!(
+                "no /strawberry/detections within {timeout} s (detector silent; last {})",
+                since(self.detections_at, "never")
+            )
+        };
+        tracing::warn!("{why}");
+        Err(ServoError::Perception(why))
+    }
+
+    /// The model's view from the first colour image to arrive from now (a frame from before
+    /// the move would show another place); the error names what is missing.
+    fn view_now(&mut self, timeout: f64) -> Result<View, ServoError> {
+        let after = Instant::now();
+        let until = after + wait(timeout);
+        loop {
+            self.pump();
+            if self
+                .image_latest
+                .as_ref()
+                .is_some_and(|(at, _)| *at >= after)
+            {
+                break;
+            }
+            if Instant::now() >= until {
+                return Err(ServoError::Perception(format!(
+                    "no colour image within {timeout} s (camera silent; last {})",
+                    since(self.image_latest.as_ref().map(|(at, _)| *at), "never")
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        if self.info_latest.is_none() {
+            return Err(ServoError::Perception(
+                "no camera_info received: the view cannot be placed".into(),
+            ));
+        }
+        self.view().ok_or_else(|| {
+            ServoError::Perception(
+                "the colour image gave no view for the model (see the log)".into(),
+            )
+        })
     }
 
     /// The model's view around the spectrometer's aim in the latest colour image, with the
     /// aligned depth of the same stamp (else the newest) for RGB-D models.
     fn view(&self) -> Option<View> {
-        let (image, info) = (self.image_latest.as_ref()?, self.info_latest.as_ref()?);
+        let (image, info) = (
+            self.image_latest.as_ref().map(|(_, i)| i)?,
+            self.info_latest.as_ref()?,
+        );
         let colour = decode_for_view(image, "colour image", "no view for the model", |d| {
             d.rgb8().is_some()
         })?;
-        let centre = servoing::view_centre(
-            info.k[2],
-            info.k[5],
-            info.k[4],
-            self.kin.projector_below_camera(),
-            self.rho,
-        );
-        let view = View::crop(
-            colour.rgb8()?,
-            colour.width,
-            colour.height,
-            centre,
-            VIEW_SIDE,
-        )
-        .ok()?;
         let depth = self
             .depth_recent
             .iter()
             .rev()
             .find(|d| d.header.stamp == image.header.stamp)
             .or(self.depth_recent.back());
-        let Some(depth) = depth else {
-            return Some(view);
-        };
-        let Some(decoded) = decode_for_view(depth, "depth image", "a view without depth", |d| {
-            d.depth_m().is_some()
-        }) else {
-            return Some(view);
-        };
-        if (decoded.width, decoded.height) != (colour.width, colour.height) {
-            tracing::warn!(
-                "depth {}x{} is not aligned to colour {}x{}: a view without depth",
-                decoded.width,
-                decoded.height,
-                colour.width,
-                colour.height
-            );
-            return Some(view);
-        }
-        let crop = View::crop_depth_m(
-            decoded.depth_m()?,
-            decoded.width,
-            decoded.height,
-            centre,
-            VIEW_SIDE,
+        let depth = depth.and_then(|depth| {
+            let decoded = decode_for_view(depth, "depth image", "a view without depth", |d| {
+                d.depth_m().is_some()
+            })?;
+            if (decoded.width, decoded.height) != (colour.width, colour.height) {
+                tracing::warn!(
+                    "depth {}x{} is not aligned to colour {}x{}: a view without depth",
+                    decoded.width,
+                    decoded.height,
+                    colour.width,
+                    colour.height
+                );
+                return None;
+            }
+            Some(decoded)
+        });
+        servoing::frame_view(
+            colour.rgb8()?,
+            depth.as_ref().and_then(|d| d.depth_m()),
+            (colour.width, colour.height),
+            (info.k[2], info.k[5], info.k[4]),
+            self.kin.projector_below_camera(),
+            self.rho,
         )
-        .ok()?;
-        view.with_depth(crop).ok()
+        .map_err(|e| tracing::warn!("no view for the model: {e}"))
+        .ok()
     }
 
     /// Move the arm to `q` and let it settle; a stop cancels the trajectory and waits for
@@ -612,7 +692,7 @@ impl servoing::Robot for RosRobot {
         }
         let timeout = io.timing.observe_timeout;
         let berries = io
-            .observe_now(timeout)
+            .observe_now(timeout)?
             .into_iter()
             .map(|t| t.point)
             .collect();
@@ -620,5 +700,14 @@ impl servoing::Robot for RosRobot {
             berries,
             view: io.view(),
         })
+    }
+
+    fn view(&mut self) -> servoing::Result<View> {
+        let mut io = self.io.borrow_mut();
+        if io.stop {
+            return Err(ServoError::Cancelled);
+        }
+        let timeout = io.timing.observe_timeout;
+        io.view_now(timeout)
     }
 }

@@ -279,13 +279,13 @@ fn inspect_berry(
     result.final_camera_pose = io_ref.camera_pose();
     result.distance_error = io_ref.distance_error(&pbvs.target) as f32;
     match io_ref.fresh_reading(params.settle_time, params.observe_timeout) {
-        Some(reading) => {
+        Ok(reading) => {
             result.reading = reading;
             result.outcome = BerryInspection::OUTCOME_SUCCEEDED;
         }
-        None => {
+        Err(why) => {
             result.outcome = BerryInspection::OUTCOME_ABORTED;
-            result.reason = "no /spectrometer/reading after the move".into();
+            result.reason = why;
         }
     }
     result
@@ -299,7 +299,13 @@ fn run_goal(
 ) -> Inspect_Result {
     let mut robot = RosRobot::new(Rc::clone(io));
     let mut result = Inspect_Result::default();
-    let first = io.borrow_mut().observe_now(params.observe_timeout);
+    let first = match io.borrow_mut().observe_now(params.observe_timeout) {
+        Ok(first) => first,
+        Err(e) => {
+            result.message = format!("no berry to inspect: {e}");
+            return result;
+        }
+    };
     let targets: Vec<io::Target> = first
         .into_iter()
         .filter(|t| {

@@ -21,9 +21,7 @@ use interfaces::strawberry_interfaces::msg::{
     BerryInspection, SpectrometerReading, WidestRegion, WidestRegionArray,
 };
 use node_runtime::{ActionClient, NoParams, Node, Publisher, QosClass, Subscription};
-use robot_description::RobotDescription;
-
-const HOME: [f64; 5] = [0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0];
+use robot_description::{HOME, RobotDescription};
 
 fn domain() -> String {
     (160 + std::process::id() % 40).to_string()
@@ -327,7 +325,7 @@ fn reachable_berries_are_inspected_and_unreachable_ones_skipped_with_their_reaso
 }
 
 #[test]
-fn detections_lost_mid_servo_abort_the_berry_cleanly() {
+fn perception_silent_mid_servo_aborts_the_berry_with_a_reason_that_names_it() {
     let mut world = World::new(vec![(7, [1.30, 0.05, 0.95])]);
     let _arm = Arm::start();
     let _servo = spawn_servo();
@@ -341,8 +339,12 @@ fn detections_lost_mid_servo_abort_the_berry_cleanly() {
     assert_eq!(status, GoalStatus::STATUS_SUCCEEDED, "{result:?}");
     assert_eq!(result.inspections.len(), 1);
     let b = &result.inspections[0];
-    assert_eq!(b.outcome, BerryInspection::OUTCOME_LOST, "{b:?}");
-    assert!(b.reason.contains("lost"), "{}", b.reason);
+    assert_eq!(b.outcome, BerryInspection::OUTCOME_ABORTED, "{b:?}");
+    assert!(
+        b.reason.starts_with("perception:") && b.reason.contains("detector silent"),
+        "{}",
+        b.reason
+    );
 }
 
 #[test]

@@ -104,9 +104,7 @@ pub fn gbs(
     on_step: &mut OnStep<'_>,
 ) -> Result<GbsOutcome> {
     config.validate()?;
-    let view = robot.observe()?.view.ok_or_else(|| {
-        ServoError::Robot("GBS needs the view image and the observation has none".into())
-    })?;
+    let view = robot.view()?;
     let grid = config.grid();
     let mut asked = grid.clone();
     asked.push([0.0, 0.0]);
@@ -240,7 +238,7 @@ mod tests {
             gbs(&mut blind, &mut model, &GbsConfig::default(), &mut |_| {
                 go_on()
             }),
-            Err(ServoError::Robot(_))
+            Err(ServoError::Perception(_))
         ));
         assert!(blind.offsets.is_empty(), "no motion after a failure");
         // The best displacement is out of reach: the next best reachable one is taken.

@@ -42,13 +42,13 @@ pub use model::{AccuracyModel, DISPLACEMENT_UNIT_M, OnnxAccuracyModel, Predictio
 pub use ngvs::{NgvsConfig, NgvsOutcome, NgvsSelection, NgvsStop, NgvsVisit, ngvs};
 pub use pbvs::{PbvsConfig, PbvsOutcome, pbvs, track};
 pub use tracking::{Track, Tracker, TrackerConfig};
-pub use view::{VIEW_SIDE, View, view_centre};
+pub use view::{VIEW_SIDE, View, frame_view, view_centre};
 
 use std::ops::ControlFlow;
 
 /// Camera-to-widest-region distance for the inspection: 20 cm to the spectrometer's front
-/// plus the 8 cm the camera sits behind it (thesis §4.6.1).
-pub const RHO: f64 = 0.28;
+/// plus the 8 cm the camera sits behind it (thesis §4.6.1); defined with the sensor geometry.
+pub use robot_description::sensor_geometry::RHO;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ServoError {
@@ -61,6 +61,10 @@ pub enum ServoError {
     /// The accuracy model failed or answered with the wrong shape.
     #[error("accuracy model: {0}")]
     Model(String),
+    /// Perception went silent or gave nothing usable within the observation timeout; the
+    /// reason names the input (detections, widest regions, colour, depth, camera_info, TF).
+    #[error("perception: {0}")]
+    Perception(String),
     /// Moving or observing failed for another reason.
     #[error("robot: {0}")]
     Robot(String),
@@ -92,6 +96,13 @@ pub trait Robot {
     fn offset(&mut self, offset: [f64; 2]) -> Result<()>;
     /// Observe from where the camera is now.
     fn observe(&mut self) -> Result<Observation>;
+    /// The accuracy model's view from where the camera is now (GBS and NGVS need no berry
+    /// positions, so a robot may answer this without waiting for them).
+    fn view(&mut self) -> Result<View> {
+        self.observe()?
+            .view
+            .ok_or_else(|| ServoError::Perception("the observation has no view image".into()))
+    }
 }
 
 /// One iteration of any of the loops, for feedback.

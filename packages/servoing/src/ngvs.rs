@@ -138,9 +138,7 @@ pub fn ngvs(
     let mut last_step: Option<[f64; 2]> = None;
     let mut reversed = 0;
     let stop = loop {
-        let view = robot.observe()?.view.ok_or_else(|| {
-            ServoError::Robot("NGVS needs the view image and the observation has none".into())
-        })?;
+        let view = robot.view()?;
         let p = *model
             .predict(&view, &[[0.0, 0.0]])?
             .first()

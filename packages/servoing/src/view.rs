@@ -10,7 +10,7 @@ pub const VIEW_SIDE: u32 = 96;
 /// The depth channel of RGB-D accuracy models is z-depth around the camera's distance to the
 /// widest region (ρ = 28 cm): `(clamp((z − 0.28) / 0.05, −1, 1) + 1) / 2`, quantised to 1/255
 /// as training stored it (training/accuracy_model/train.py); no return reads as far (1).
-pub const DEPTH_CENTRE_M: f64 = 0.28;
+pub const DEPTH_CENTRE_M: f64 = crate::RHO;
 pub const DEPTH_HALF_RANGE_M: f64 = 0.05;
 
 /// A square RGB8 image, rows top to bottom, 3 bytes per pixel, with optionally the aligned
@@ -157,6 +157,29 @@ fn crop_pixels<T: Copy + Default>(
         }
     }
     Ok(out)
+}
+
+/// The accuracy model's view of one camera frame: the colour crop of side [`VIEW_SIDE`]
+/// around where the strip of light's axis meets the image at `rho` ([`view_centre`]), with
+/// the crop of the aligned depth (metres, `width`×`height`) when there is one. The grid-scan
+/// data set (training, `sim::gridscan`) and the servo node (run time) both make their views
+/// here, so the model is served the pixels it was trained on.
+pub fn frame_view(
+    rgb: &[u8],
+    depth_m: Option<&[f32]>,
+    (width, height): (u32, u32),
+    (cx, cy, fy): (f64, f64, f64),
+    projector_below_camera: f64,
+    rho: f64,
+) -> Result<View> {
+    let centre = view_centre(cx, cy, fy, projector_below_camera, rho);
+    let view = View::crop(rgb, width, height, centre, VIEW_SIDE)?;
+    match depth_m {
+        Some(depth) => {
+            view.with_depth(View::crop_depth_m(depth, width, height, centre, VIEW_SIDE)?)
+        }
+        None => Ok(view),
+    }
 }
 
 /// Pixel the crop centres on: where the strip of light's axis meets the image plane at `rho`.

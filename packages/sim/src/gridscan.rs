@@ -14,16 +14,15 @@ use image::{GrayImage, ImageBuffer, Luma, RgbImage};
 use nalgebra::{Point3, Vector3};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
+pub use robot_description::sensor_geometry::RHO;
 use serde::{Deserialize, Serialize};
 
 use crate::{COLOR_OPTICAL_FRAME, Sim, SimError};
 
-/// Camera to berry distance at the widest region: 20 cm to the spectrometer front + 8 cm.
-pub const RHO: f64 = 0.28;
 /// Pairs are made of positions closer than this (thesis Algorithm 2: 0.5 cm).
 pub const PAIR_RADIUS: f64 = 0.005;
-/// Side of the saved image around the spectrometer's view, pixels.
-pub const VIEW_SIZE: u32 = 96;
+/// Side of the saved image around the spectrometer's view, pixels (the run-time view's).
+pub const VIEW_SIZE: u32 = servoing::VIEW_SIDE;
 
 #[derive(Debug, Clone)]
 pub struct GridConfig {
@@ -161,39 +160,12 @@ pub fn scan_world(
             sim.set_arm_positions(&q);
             let reading = sim.spectrometer_reading()?;
             let frame = sim.render()?;
-            let depth_m: ImageBuffer<Luma<f32>, Vec<f32>> =
-                ImageBuffer::from_raw(frame.width as u32, frame.height as u32, frame.depth)
-                    .expect("frame size");
-            let rgb = RgbImage::from_raw(frame.width as u32, frame.height as u32, frame.rgb)
-                .expect("frame size");
-            // Around the spectrometer's view: where the strip's axis meets the image at ρ.
-            let above = sim
-                .description
-                .fixed_transform(COLOR_OPTICAL_FRAME, "projector_frame")
-                .map_err(|e| SimError::Robot(e.to_string()))?
-                .translation
-                .vector
-                .y;
-            let centre_v = cy + fy * above / RHO;
-            let view_image = crop_centred(&rgb, cx, centre_v, VIEW_SIZE);
+            let (view_image, depth_mm) = training_view(sim, &frame)?;
             let name = format!("s{}_b{:03}_{index:03}.png", sim.world.seed, berry.id);
             view_image
                 .save(images.join(&name))
                 .map_err(|e| SimError::Render(e.to_string()))?;
             let depth_name = format!("s{}_b{:03}_{index:03}_depth.png", sim.world.seed, berry.id);
-            // Cropped in metres, then to millimetres: outside the image 0 m reads 0 mm (no
-            // return), as any other non-depth.
-            let depth_crop = crop_centred(&depth_m, cx, centre_v, VIEW_SIZE);
-            let depth_mm: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(
-                VIEW_SIZE,
-                VIEW_SIZE,
-                depth_crop
-                    .into_raw()
-                    .into_iter()
-                    .map(|z| camera::depth_m_to_mm(z, 0.0, f32::MAX))
-                    .collect(),
-            )
-            .expect("crop size");
             depth_mm
                 .save(images.join(&depth_name))
                 .map_err(|e| SimError::Render(e.to_string()))?;
@@ -215,23 +187,33 @@ pub fn scan_world(
     Ok(positions)
 }
 
-/// The `side`×`side` crop centred on (cx, cy); outside the image reads zero.
-fn crop_centred<P: image::Pixel>(
-    img: &ImageBuffer<P, Vec<P::Subpixel>>,
-    cx: f64,
-    cy: f64,
-    side: u32,
-) -> ImageBuffer<P, Vec<P::Subpixel>> {
-    let x0 = (cx - side as f64 / 2.0).round() as i64;
-    let y0 = (cy - side as f64 / 2.0).round() as i64;
-    let mut out = ImageBuffer::new(side, side);
-    for (x, y, px) in out.enumerate_pixels_mut() {
-        let (sx, sy) = (x0 + x as i64, y0 + y as i64);
-        if sx >= 0 && sy >= 0 && (sx as u32) < img.width() && (sy as u32) < img.height() {
-            *px = *img.get_pixel(sx as u32, sy as u32);
-        }
-    }
-    out
+/// The accuracy model's training view of a rendered frame: the colour crop and the aligned
+/// depth crop (16-bit, millimetres, 0 where nothing was hit or outside the image), made by
+/// the servo node's own crop ([`servoing::frame_view`]) at ρ from the camera's intrinsics
+/// and the URDF's projector offset.
+pub fn training_view(
+    sim: &Sim,
+    frame: &crate::Frame,
+) -> Result<(RgbImage, ImageBuffer<Luma<u16>, Vec<u16>>), SimError> {
+    let k = crate::intrinsics();
+    let below = sim
+        .description
+        .projector_below_camera()
+        .map_err(|e| SimError::Robot(e.to_string()))?;
+    let size = (frame.width as u32, frame.height as u32);
+    let view = servoing::frame_view(
+        &frame.rgb,
+        Some(&frame.depth),
+        size,
+        (k.cx, k.cy, k.fy),
+        below,
+        RHO,
+    )
+    .map_err(|e| SimError::Render(format!("view crop: {e}")))?;
+    let rgb = RgbImage::from_raw(view.side, view.side, view.rgb).expect("crop size");
+    let depth = ImageBuffer::from_raw(view.side, view.side, view.depth_mm.expect("depth given"))
+        .expect("crop size");
+    Ok((rgb, depth))
 }
 
 /// Algorithm 2: `count` pairs (I1, d, Acc2) from positions of the same berry closer than 0.5 cm,

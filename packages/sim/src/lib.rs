@@ -276,23 +276,10 @@ impl Sim {
     /// from the waist axis, with the strip of light's axis (not the camera, which sits above
     /// it) level with the point: the thesis's approach pose when `rho` = 0.28 m.
     pub fn facing(&self, point: [f64; 3], rho: f64) -> Option<[f64; 5]> {
+        // The stack's one definition of the approach pose (the servo node uses it too).
         let base = self.frame_pose("base_link").ok()?;
         let p = base.inverse() * Point3::new(point[0], point[1], point[2]);
-        let waist = self.frame_pose("arm_base_link").ok()?;
-        let waist = base.inverse() * Point3::from(waist.translation.vector);
-        let dir = Vector3::new(p.x - waist.x, p.y - waist.y, 0.0).try_normalize(1e-9)?;
-        // The strip of light goes on the point (the inspection point then falls 12 mm below
-        // it, on the fruit): the camera sits above the projector's axis by the URDF's offset
-        // (y points down in the optical frames).
-        let above = self
-            .description
-            .fixed_transform(COLOR_OPTICAL_FRAME, "projector_frame")
-            .ok()?
-            .translation
-            .vector
-            .y;
-        let camera = Vector3::new(p.x, p.y, p.z + above) - dir * rho;
-        scan::camera_ik(&self.kinematics, camera, dir).ok()
+        self.kinematics.facing(&p.coords, rho, None).ok()
     }
 
     /// Ray distance into the scene (robot excluded), for tools and tests.
@@ -311,8 +298,7 @@ pub fn intrinsics() -> camera::Intrinsics {
     camera::Intrinsics::from_fovy(WIDTH as u32, HEIGHT as u32, robot::COLOR_FOVY_DEG)
 }
 
-/// Home pose: arm folded, camera facing forward (j3 at 90° puts the head level).
-pub const HOME: [f64; 5] = [0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0];
+pub use robot_description::HOME;
 
 /// MuJoCo's `mj_ray` as the spectrometer's ray caster. mujoco-rs takes the data mutably for a
 /// ray, the caster trait shares it: a RefCell bridges the two.

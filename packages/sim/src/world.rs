@@ -19,11 +19,7 @@ pub enum BerryClass {
 
 impl BerryClass {
     pub fn name(self) -> &'static str {
-        match self {
-            BerryClass::Ripe => "ripe",
-            BerryClass::Unripe => "unripe",
-            BerryClass::Affected => "affected",
-        }
+        vision::CLASS_NAMES[self as usize]
     }
 }
 

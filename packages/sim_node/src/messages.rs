@@ -22,9 +22,7 @@ use crate::{Params, Publishers, publish};
 /// The sim's world frame: the robot's base never moves, so odometry is the world.
 pub const WORLD_FRAME: &str = "odom";
 pub const COLOR_FRAME: &str = "camera_color_optical_frame";
-/// Depth beyond this reads 0 (invalid), as the D435's does beyond its range.
-const DEPTH_MAX_M: f32 = 10.0;
-const DEPTH_MIN_M: f32 = 0.1;
+use camera::{D435_DEPTH_MAX_M as DEPTH_MAX_M, D435_DEPTH_MIN_M as DEPTH_MIN_M};
 
 pub fn stamp(t: f64) -> Time {
     node_runtime::clock::from_nanos((t * 1e9).round() as i64)

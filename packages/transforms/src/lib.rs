@@ -94,6 +94,15 @@ pub fn transform_stamped(
     }
 }
 
+/// The largest displacement between `a` and `b` of a point within `reach_m` of the frame's
+/// origin: |Δt| + `reach_m`·angle(Δq) (an upper bound, exact for a point on the rotation's
+/// plane).
+pub fn motion(a: &Isometry3<f64>, b: &Isometry3<f64>, reach_m: f64) -> f64 {
+    let dt = (a.translation.vector - b.translation.vector).norm();
+    let angle = a.rotation.angle_to(&b.rotation);
+    dt + reach_m * angle
+}
+
 fn strip(frame: &str) -> &str {
     frame.trim_start_matches('/')
 }
@@ -166,7 +175,12 @@ impl TfBuffer {
         f
     }
 
-    fn edge_at(&self, child: &str, stamp: i64) -> Result<Isometry3<f64>, TfError> {
+    fn edge_at(
+        &self,
+        child: &str,
+        stamp: i64,
+        tolerance_ns: i64,
+    ) -> Result<Isometry3<f64>, TfError> {
         let e = &self.edges[child];
         if e.is_static {
             return Ok(e.history[0].1);
@@ -174,17 +188,17 @@ impl TfBuffer {
         let h = &e.history;
         let (first, last) = (h.front().expect("non-empty"), h.back().expect("non-empty"));
         // stamp 0 means "latest", as in tf2.
-        if stamp == 0 || (stamp > last.0 && stamp - last.0 <= self.tolerance_ns) {
+        if stamp == 0 || (stamp > last.0 && stamp - last.0 <= tolerance_ns) {
             return Ok(last.1);
         }
-        if stamp < first.0 && first.0 - stamp <= self.tolerance_ns {
+        if stamp < first.0 && first.0 - stamp <= tolerance_ns {
             return Ok(first.1);
         }
         if stamp < first.0 || stamp > last.0 {
             return Err(TfError::OutOfRange {
                 parent: e.parent.clone(),
                 child: child.to_string(),
-                tolerance_ms: self.tolerance_ns as f64 / 1e6,
+                tolerance_ms: tolerance_ns as f64 / 1e6,
                 from_s: first.0 as f64 / 1e9,
                 to_s: last.0 as f64 / 1e9,
             });
@@ -200,13 +214,18 @@ impl TfBuffer {
     }
 
     /// root_T_frame and the chain's root.
-    fn to_root(&self, frame: &str, stamp: i64) -> Result<(String, Isometry3<f64>), TfError> {
+    fn to_root(
+        &self,
+        frame: &str,
+        stamp: i64,
+        tolerance_ns: i64,
+    ) -> Result<(String, Isometry3<f64>), TfError> {
         let mut pose = Isometry3::identity();
         let mut current = frame.to_string();
         for _ in 0..64 {
             match self.edges.get(&current) {
                 Some(e) => {
-                    pose = self.edge_at(&current, stamp)? * pose;
+                    pose = self.edge_at(&current, stamp, tolerance_ns)? * pose;
                     current = e.parent.clone();
                 }
                 None => return Ok((current, pose)),
@@ -222,12 +241,38 @@ impl TfBuffer {
         source: &str,
         stamp_ns: i64,
     ) -> Result<Isometry3<f64>, TfError> {
+        self.lookup_with(target, source, stamp_ns, self.tolerance_ns)
+    }
+
+    /// How far `frame` moved in `fixed` between two stamps: the largest displacement of a
+    /// point of `frame` within `reach_m` of its origin (translation plus `reach_m` times the
+    /// rotation angle). Both stamps must lie inside the history: a lookup that would use the
+    /// history's end for a later stamp cannot tell a still frame from one whose news is late.
+    pub fn motion_between(
+        &self,
+        fixed: &str,
+        frame: &str,
+        stamps_ns: (i64, i64),
+        reach_m: f64,
+    ) -> Result<f64, TfError> {
+        let a = self.lookup_with(fixed, frame, stamps_ns.0.max(1), 0)?;
+        let b = self.lookup_with(fixed, frame, stamps_ns.1.max(1), 0)?;
+        Ok(motion(&a, &b, reach_m))
+    }
+
+    fn lookup_with(
+        &self,
+        target: &str,
+        source: &str,
+        stamp_ns: i64,
+        tolerance_ns: i64,
+    ) -> Result<Isometry3<f64>, TfError> {
         let (target, source) = (strip(target), strip(source));
         if target == source {
             return Ok(Isometry3::identity());
         }
-        let (root_t, target_pose) = self.to_root(target, stamp_ns)?;
-        let (root_s, source_pose) = self.to_root(source, stamp_ns)?;
+        let (root_t, target_pose) = self.to_root(target, stamp_ns, tolerance_ns)?;
+        let (root_s, source_pose) = self.to_root(source, stamp_ns, tolerance_ns)?;
         if root_t != root_s {
             return Err(TfError::Unconnected {
                 target: target.to_string(),
@@ -249,6 +294,32 @@ mod tests {
             UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
         );
         transform_stamped(&Time { sec, nanosec: 0 }, parent, child, &iso)
+    }
+
+    #[test]
+    fn motion_between_stamps_counts_translation_and_rotation_inside_the_history_only() {
+        let mut buf = TfBuffer::new(10.0, 0.2);
+        buf.insert(&tf("base", "cam", 1, 0.0, 0.0), false);
+        buf.insert(&tf("base", "cam", 2, 0.0, 0.0), false);
+        buf.insert(&tf("base", "cam", 3, 0.01, 0.1), false);
+        let s = |sec: f64| (sec * 1e9) as i64;
+        let still = buf
+            .motion_between("base", "cam", (s(1.0), s(2.0)), 0.3)
+            .unwrap();
+        assert!(still < 1e-12, "{still}");
+        let moved = buf
+            .motion_between("base", "cam", (s(2.0), s(3.0)), 0.3)
+            .unwrap();
+        assert!((moved - (0.01 + 0.3 * 0.1)).abs() < 1e-9, "{moved}");
+        // Past the newest transform the frame may have moved: no answer, not "still".
+        assert!(
+            buf.motion_between("base", "cam", (s(3.0), s(3.1)), 0.3)
+                .is_err()
+        );
+        assert!(
+            buf.lookup("base", "cam", s(3.1)).is_ok(),
+            "lookup keeps its tolerance"
+        );
     }
 
     #[test]

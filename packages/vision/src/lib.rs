@@ -18,6 +18,16 @@ pub mod yolo;
 
 pub use mask::Mask;
 
+/// The berry classes by class id: `strawberry_interfaces/msg/StrawberryDetection`'s
+/// `CLASS_RIPE` (0), `CLASS_UNRIPE` (1), `CLASS_AFFECTED` (2), the sim's labels and the
+/// detector models' class order. The one list every crate names classes from.
+pub const CLASS_NAMES: [&str; 3] = ["ripe", "unripe", "affected"];
+
+/// The name of class `id`, "?" for an id outside [`CLASS_NAMES`].
+pub fn class_name(id: u8) -> &'static str {
+    CLASS_NAMES.get(id as usize).copied().unwrap_or("?")
+}
+
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum VisionError {
     #[error(

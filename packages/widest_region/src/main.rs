@@ -3,11 +3,11 @@
 //! `/strawberry/widest_regions` (strawberry_interfaces/msg/WidestRegionArray: pixel, camera-
 //! frame point and `base_link` point per berry, or the reason it has none) and markers.
 
-use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use camera::{Intrinsics, Pixels, decode_image};
+use detector::sync::{FrameHistory, Pairing};
 use interfaces::geometry_msgs::msg::{Point, Pose, Quaternion, Vector3};
 use interfaces::sensor_msgs::msg::{CameraInfo, Image};
 use interfaces::std_msgs::msg::{ColorRGBA, Header};
@@ -35,8 +35,14 @@ struct Params {
     color_topic: String,
     depth_topic: String,
     camera_info_topic: String,
-    /// Largest stamp difference between detections and the images they came from.
+    /// Largest stamp difference between detections and the images of the same capture.
     sync_tolerance_ms: f64,
+    /// When the colour or depth frame of the detections' capture was lost (best-effort
+    /// images on a lossy network), the nearest frame within this may stand in for it...
+    sync_window_ms: f64,
+    /// ...if the camera moved less than this between the two stamps (TF, in target_frame;
+    /// a point 0.3 m in front of the camera), so a stand-in never misplaces a berry.
+    max_camera_motion_m: f64,
     publish_markers: bool,
     /// Track ids in `target_frame` (which must not move with the camera): largest jump of a
     /// berry between sightings (m) and how long an unseen track lives (s).
@@ -55,6 +61,8 @@ impl Default for Params {
             depth_topic: "/camera/camera/aligned_depth_to_color/image_raw".into(),
             camera_info_topic: "/camera/camera/color/camera_info".into(),
             sync_tolerance_ms: 5.0,
+            sync_window_ms: 500.0,
+            max_camera_motion_m: 0.002,
             publish_markers: true,
             track_gate: TrackerConfig::default().gate,
             track_timeout: TrackerConfig::default().timeout,
@@ -65,8 +73,13 @@ impl Default for Params {
 impl NodeParams for Params {
     fn validate(&self) -> Result<(), String> {
         self.method.parse::<Method>().map_err(|e| e.to_string())?;
-        if self.sync_tolerance_ms < 0.0 {
-            return Err("sync_tolerance_ms must be >= 0".into());
+        if !(self.sync_tolerance_ms >= 0.0 && self.sync_window_ms >= self.sync_tolerance_ms) {
+            return Err(
+                "sync_tolerance_ms must be >= 0 and sync_window_ms >= sync_tolerance_ms".into(),
+            );
+        }
+        if !(self.max_camera_motion_m >= 0.0 && self.max_camera_motion_m.is_finite()) {
+            return Err("max_camera_motion_m must be a finite number >= 0".into());
         }
         self.tracker_config()
             .validate()
@@ -87,6 +100,14 @@ impl NodeParams for Params {
                 "target_frame",
                 "frame of point_base, looked up in TF at the image stamp",
             ),
+            (
+                "sync_window_ms",
+                "a lost colour or depth frame may be stood in for by the nearest within this, if the camera was still",
+            ),
+            (
+                "max_camera_motion_m",
+                "largest camera motion (TF) between the detections' stamp and a stand-in frame's",
+            ),
         ]
     }
     fn read_only() -> &'static [&'static str] {
@@ -101,6 +122,13 @@ impl NodeParams for Params {
 }
 
 impl Params {
+    fn pairing(&self) -> Pairing {
+        Pairing {
+            tolerance_ns: (self.sync_tolerance_ms * 1e6) as i64,
+            window_ns: (self.sync_window_ms * 1e6) as i64,
+        }
+    }
+
     fn tracker_config(&self) -> TrackerConfig {
         TrackerConfig {
             gate: self.track_gate,
@@ -132,26 +160,11 @@ fn stamp_ns(h: &Header) -> i64 {
     h.stamp.sec as i64 * 1_000_000_000 + h.stamp.nanosec as i64
 }
 
-/// Recent frames by stamp, so detections (which arrive later) find the images they came from.
-struct Recent<T> {
-    frames: VecDeque<(i64, T)>,
-}
-
-impl<T> Recent<T> {
-    fn push(&mut self, stamp: i64, t: T) {
-        self.frames.push_back((stamp, t));
-        while self.frames.len() > 30 {
-            self.frames.pop_front();
-        }
-    }
-    fn find(&self, stamp: i64, tolerance: i64) -> Option<&T> {
-        self.frames
-            .iter()
-            .filter(|(s, _)| (s - stamp).abs() <= tolerance)
-            .min_by_key(|(s, _)| (s - stamp).abs())
-            .map(|(_, t)| t)
-    }
-}
+/// Frames kept per stream so detections (which arrive later) find the images they came from:
+/// a second at 30 Hz.
+const FRAMES_KEPT: usize = 30;
+/// Camera motion is measured on points this far in front of the camera (the berries' range).
+const MOTION_REACH_M: f64 = 0.3;
 
 fn main() -> anyhow::Result<()> {
     let mut node =
@@ -176,18 +189,14 @@ fn main() -> anyhow::Result<()> {
     let markers_pub =
         node.publisher::<MarkerArray>("/strawberry/widest_regions/markers", QosClass::Reliable)?;
 
-    let mut colors: Recent<Image> = Recent {
-        frames: VecDeque::new(),
-    };
-    let mut depths: Recent<Image> = Recent {
-        frames: VecDeque::new(),
-    };
+    let mut colors: FrameHistory<Image> = FrameHistory::new(FRAMES_KEPT);
+    let mut depths: FrameHistory<Image> = FrameHistory::new(FRAMES_KEPT);
     let mut intrinsics: Option<Intrinsics> = None;
     let mut tf = TfBuffer::new(10.0, 0.2);
     let mut tracker_config = params.tracker_config();
     let mut tracker = Tracker::new(tracker_config.clone()).context("tracker parameters")?;
     let mut last_report = Instant::now();
-    let (mut published, mut skipped) = (0u64, 0u64);
+    let (mut published, mut skipped, mut stand_ins) = (0u64, 0u64, 0u64);
     while node.ok() {
         let mut idle = true;
         let params = node.params().get();
@@ -243,23 +252,44 @@ fn main() -> anyhow::Result<()> {
                 }
             };
             idle = false;
-            let tol = (params.sync_tolerance_ms * 1e6) as i64;
+            let pairing = params.pairing();
             let stamp = stamp_ns(&detections.header);
+            let camera_frame = detections.header.frame_id.clone();
+            let still = |other: i64| {
+                tf.motion_between(
+                    &params.target_frame,
+                    &camera_frame,
+                    (stamp, other),
+                    MOTION_REACH_M,
+                )
+                .is_ok_and(|m| m <= params.max_camera_motion_m)
+            };
+            let color_candidates: Vec<&Image> = pairing
+                .candidates(stamp, colors.iter(), &still)
+                .into_iter()
+                .map(|(_, i)| i)
+                .collect();
+            let depth_candidates: Vec<&Image> = pairing
+                .candidates(stamp, depths.iter(), &still)
+                .into_iter()
+                .map(|(_, i)| i)
+                .collect();
             let effective = if method == Method::Regressor && regressor.is_some() {
                 Method::Regressor
             } else {
                 Method::ContourMax
             };
-            let mut msg = regions(
+            let (mut msg, stood_in) = regions(
                 &detections,
                 effective,
                 regressor.as_mut(),
-                colors.find(stamp, tol),
-                depths.find(stamp, tol),
+                &color_candidates,
+                &depth_candidates,
                 intrinsics.as_ref(),
                 &tf,
-                &params.target_frame,
+                &params,
             );
+            stand_ins += stood_in as u64;
             let wanted = params.tracker_config();
             if tracker_config != wanted {
                 tracker_config = wanted;
@@ -275,7 +305,9 @@ fn main() -> anyhow::Result<()> {
             published += 1;
         }
         if last_report.elapsed() > Duration::from_secs(10) {
-            tracing::info!("{published} widest-region sets published, {skipped} inputs skipped");
+            tracing::info!(
+                "{published} widest-region sets published ({stand_ins} with a neighbouring frame standing in for a lost one), {skipped} inputs skipped"
+            );
             last_report = Instant::now();
         }
         if idle {
@@ -285,18 +317,38 @@ fn main() -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The first candidate (best first) that decodes to what `usable` wants; the warnings of
+/// those that did not.
+fn first_usable<T>(
+    candidates: &[&Image],
+    mut usable: impl FnMut(&Image) -> Result<T, String>,
+) -> (Option<(usize, T)>, Vec<String>) {
+    let mut problems = Vec::new();
+    for (i, img) in candidates.iter().enumerate() {
+        match usable(img) {
+            Ok(t) => return (Some((i, t)), problems),
+            Err(e) => problems.push(e),
+        }
+    }
+    (None, problems)
+}
+
+/// The regions of one detections message; also whether a neighbouring frame stood in for a
+/// lost colour or depth frame.
 #[allow(clippy::too_many_arguments)]
 fn regions(
     detections: &StrawberryDetectionArray,
     method: Method,
     regressor: Option<&mut Regressor>,
-    color: Option<&Image>,
-    depth: Option<&Image>,
+    colors: &[&Image],
+    depths: &[&Image],
     intrinsics: Option<&Intrinsics>,
     tf: &TfBuffer,
-    target_frame: &str,
-) -> WidestRegionArray {
+    params: &Params,
+) -> (WidestRegionArray, bool) {
+    let target_frame = params.target_frame.as_str();
     let header = detections.header.clone();
+    let stamp = stamp_ns(&header);
     let berries: Vec<(vision::Mask, [f64; 4])> = detections
         .detections
         .iter()
@@ -314,8 +366,12 @@ fn regions(
             )
         })
         .collect();
-    let rgb = color.and_then(|c| match decode_image(c) {
-        Ok(decoded) => match decoded.pixels {
+    let same_capture =
+        |img: &Image| (stamp_ns(&img.header) - stamp).abs() <= params.pairing().tolerance_ns;
+    let mut stood_in = false;
+    let (rgb, colour_problems) = first_usable(colors, |c| {
+        let decoded = decode_image(c).map_err(|e| format!("colour image: {e}"))?;
+        let rgb = match decoded.pixels {
             Pixels::Rgb8(rgb) => image::RgbImage::from_raw(decoded.width, decoded.height, rgb),
             Pixels::Mono8(m) => image::RgbImage::from_raw(
                 decoded.width,
@@ -323,16 +379,21 @@ fn regions(
                 m.iter().flat_map(|&v| [v, v, v]).collect(),
             ),
             Pixels::DepthM(_) => None,
-        },
-        Err(e) => {
-            tracing::warn!("colour image: {e}");
-            None
-        }
+        };
+        rgb.ok_or_else(|| format!("colour topic carries {}", c.encoding))
     });
+    for problem in &colour_problems {
+        tracing::warn!("{problem}");
+    }
+    if let Some((i, _)) = &rgb {
+        stood_in |= !same_capture(colors[*i]);
+    }
+    let rgb = rgb.map(|(_, img)| img);
     // Without the colour frame the regressor cannot run; ContourMax still can.
     let method = if method == Method::Regressor && rgb.is_none() {
         tracing::warn!(
-            "no colour frame with the detections' stamp; using contour_max for this set"
+            "no usable colour frame within {} ms of the detections' stamp with the camera still; using contour_max for this set",
+            params.sync_window_ms
         );
         Method::ContourMax
     } else {
@@ -345,18 +406,26 @@ fn regions(
             vec![None; berries.len()]
         }
     };
+    let (depth, depth_problems) = first_usable(depths, |d| {
+        let decoded = decode_image(d).map_err(|e| format!("depth image: {e}"))?;
+        match decoded.pixels {
+            Pixels::DepthM(m) => Ok(m),
+            _ => Err(format!(
+                "depth encoding {} is not 16UC1 or 32FC1",
+                d.encoding
+            )),
+        }
+    });
     let depth_m: Result<Vec<f32>, String> = match depth {
-        None => Err("no depth frame with the detections' stamp".into()),
-        Some(d) => match decode_image(d) {
-            Ok(decoded) => match decoded.pixels {
-                Pixels::DepthM(m) => Ok(m),
-                _ => Err(format!(
-                    "depth encoding {} is not 16UC1 or 32FC1",
-                    d.encoding
-                )),
-            },
-            Err(e) => Err(format!("depth image: {e}")),
-        },
+        Some((i, m)) => {
+            stood_in |= !same_capture(depths[i]);
+            Ok(m)
+        }
+        None if depth_problems.is_empty() => Err(format!(
+            "depth: no depth frame within {} ms of the detections' stamp with the camera still (lost or late)",
+            params.sync_window_ms
+        )),
+        None => Err(depth_problems.join("; ")),
     };
     let camera_to_target = tf
         .lookup(target_frame, &header.frame_id, stamp_ns(&header))
@@ -427,7 +496,7 @@ fn regions(
             r
         })
         .collect();
-    WidestRegionArray { header, regions }
+    (WidestRegionArray { header, regions }, stood_in)
 }
 
 fn markers(msg: &WidestRegionArray) -> MarkerArray {

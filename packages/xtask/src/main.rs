@@ -10,6 +10,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
+mod chaos;
+
 /// Native libraries come from these PyPI wheels (../shared/notes/dependencies.md): the crates'
 /// own downloaders reach hosts this network cannot.
 const ONNXRUNTIME_WHEEL: &str = "onnxruntime==1.31.1";
@@ -34,6 +36,9 @@ const TEST_PACKAGES: &[&str] = &[
     "libfoonathan-memory-dev",
     "fastddsgen",
     "cmake",
+    // `cargo xtask chaos`: network namespaces and datagram loss on their loopback.
+    "iproute2",
+    "iptables",
 ];
 
 #[derive(Parser)]
@@ -58,6 +63,19 @@ enum Task {
         /// pbvs, gbs or ngvs.
         #[arg(long, default_value = "ngvs")]
         method: String,
+    },
+    /// The demo's inspection with 0, 3, 10 and 20 % of datagrams dropped, each level in a
+    /// network namespace of its own (root; iptables): berries inspected, time, failures.
+    Chaos {
+        /// Loss levels, percent.
+        #[arg(long, value_delimiter = ',', default_values_t = [0.0, 3.0, 10.0, 20.0])]
+        levels: Vec<f64>,
+        /// pbvs, gbs or ngvs.
+        #[arg(long, default_value = "ngvs")]
+        method: String,
+        /// Give one level's inspection this long, seconds.
+        #[arg(long, default_value_t = 300.0)]
+        timeout: f64,
     },
     /// Benchmarks that print figures.
     Bench {
@@ -233,6 +251,20 @@ fn python_venv(root: &Path) -> Result<()> {
     Ok(())
 }
 
+/// Every switch in `tests/` that turns "prerequisite missing, skipped" into a failure. `cargo
+/// xtask test` sets them all, so a build that lost a binary, a sample file or a peer cannot
+/// pass by skipping (a test below keeps this list equal to the names the tests read).
+const REQUIRE_VARS: &[&str] = &[
+    "BAG_REPLAY_REQUIRE",
+    "BAG_REQUIRE",
+    "CAMERA_DRIVER_REQUIRE",
+    "CDR_REQUIRE_SAMPLES",
+    "INTEROP_REQUIRE_FIXTURE",
+    "LAUNCH_REQUIRE",
+    "PERCEPTION_REQUIRE",
+    "SIM_REQUIRE_NODE",
+];
+
 fn cargo(root: &Path) -> Command {
     let mut cmd = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
     cmd.current_dir(root);
@@ -283,7 +315,8 @@ fn test(no_lint: bool) -> Result<()> {
     step("independent checks (pytest)", &mut || {
         run(Command::new(root.join(".venv/bin/python"))
             .current_dir(&root)
-            .args(["-m", "pytest", "-q", "tests"])
+            .args(["-m", "pytest", "-q", "-rs", "tests"])
+            .envs(REQUIRE_VARS.iter().map(|v| (v, "1")))
             .env("CDR_SAMPLES", &samples)
             .env("INTEROP_FIXTURE", root.join("target/debug/interop_fixture")))
     })?;
@@ -329,16 +362,11 @@ fn interrupt(child: &mut std::process::Child, what: &str, timeout: std::time::Du
     let _ = child.wait();
 }
 
-/// The simulated inspection: the sim and the stack as separate processes (config/
-/// demo.launch.yaml), an NGVS /inspect goal over every ripe and unripe berry in view, the run
-/// recorded to a bag, a per-berry table, and target/demo/report.html.
-fn demo(method: &str) -> Result<()> {
-    let started = std::time::Instant::now();
-    let root = root();
-    setup_runtime()?;
-    // The debug profile: what `cargo xtask test` builds, with dependencies and the per-pixel
-    // crates optimised (root Cargo.toml), so a tested tree builds nothing more.
-    run(cargo(&root).args([
+/// The demo's binaries, in the debug profile: what `cargo xtask test` builds, with
+/// dependencies and the per-pixel crates optimised (root Cargo.toml), so a tested tree builds
+/// nothing more.
+fn build_demo(root: &Path) -> Result<()> {
+    run(cargo(root).args([
         "build",
         "-p",
         "sim_node",
@@ -354,7 +382,17 @@ fn demo(method: &str) -> Result<()> {
         "bag_tool",
         "-p",
         "demo",
-    ]))?;
+    ]))
+}
+
+/// The simulated inspection: the sim and the stack as separate processes (config/
+/// demo.launch.yaml), an NGVS /inspect goal over every ripe and unripe berry in view, the run
+/// recorded to a bag, a per-berry table, and target/demo/report.html.
+fn demo(method: &str) -> Result<()> {
+    let started = std::time::Instant::now();
+    let root = root();
+    setup_runtime()?;
+    build_demo(&root)?;
     let bin = root.join("target/debug");
     let out = root.join("target/demo");
     if out.exists() {
@@ -469,6 +507,14 @@ fn main() -> std::process::ExitCode {
         Task::Setup => setup(),
         Task::Test { no_lint } => test(no_lint),
         Task::Demo { method } => demo(&method),
+        Task::Chaos {
+            levels,
+            method,
+            timeout,
+        } => setup_runtime()
+            .and_then(|()| debian_packages(&["iproute2", "iptables"]))
+            .and_then(|()| build_demo(&root()))
+            .and_then(|()| chaos::chaos(&root(), &levels, &method, timeout)),
         Task::Bench {
             which: Bench::Transport { seconds },
         } => bench_transport(seconds),
@@ -482,5 +528,95 @@ fn main() -> std::process::ExitCode {
             eprintln!("error: {e:#}");
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn python_tests() -> Vec<(PathBuf, String)> {
+        fn walk(dir: &Path, out: &mut Vec<(PathBuf, String)>) {
+            for entry in std::fs::read_dir(dir).expect("tests/ readable").flatten() {
+                let path = entry.path();
+                let name = path
+                    .file_name()
+                    .and_then(|n| n.to_str())
+                    .unwrap_or_default();
+                if path.is_dir() && !name.starts_with('.') && name != "build" {
+                    walk(&path, out);
+                } else if name.ends_with(".py") {
+                    let text = std::fs::read_to_string(&path).expect("utf-8 test file");
+                    out.push((path, text));
+                }
+            }
+        }
+        let mut out = Vec::new();
+        walk(&root().join("tests"), &mut out);
+        assert!(
+            out.len() > 5,
+            "found only {} Python files in tests/",
+            out.len()
+        );
+        out
+    }
+
+    /// `NAME_REQUIRE...` read through `os.environ.get("...")`.
+    fn require_names(text: &str) -> Vec<String> {
+        text.split("os.environ.get(\"")
+            .skip(1)
+            .filter_map(|rest| rest.split('"').next())
+            .filter(|name| name.contains("_REQUIRE"))
+            .map(str::to_owned)
+            .collect()
+    }
+
+    #[test]
+    fn every_require_switch_the_tests_read_is_set_by_xtask_test() {
+        let mut read: Vec<String> = python_tests()
+            .iter()
+            .flat_map(|(_, text)| require_names(text))
+            .collect();
+        read.sort();
+        read.dedup();
+        let mut set: Vec<String> = REQUIRE_VARS.iter().map(|s| s.to_string()).collect();
+        set.sort();
+        assert_eq!(
+            read, set,
+            "REQUIRE_VARS must list exactly the switches tests/ reads"
+        );
+    }
+
+    /// A skip in a test file is either a prerequisite check guarded by a REQUIRE switch just
+    /// above it, or says on its line that it is not one.
+    #[test]
+    fn every_skip_is_guarded_by_a_require_switch() {
+        let mut unguarded = Vec::new();
+        for (path, text) in python_tests() {
+            let lines: Vec<&str> = text.lines().collect();
+            for (i, line) in lines.iter().enumerate() {
+                let skips = line.contains("pytest.skip(") || line.contains("mark.skipif(");
+                if !skips || line.contains("# not a missing prerequisite") {
+                    continue;
+                }
+                let guarded = lines[i.saturating_sub(4)..i]
+                    .iter()
+                    .any(|l| l.contains("_REQUIRE"));
+                if !guarded {
+                    unguarded.push(format!("{}:{}: {}", path.display(), i + 1, line.trim()));
+                }
+            }
+        }
+        assert!(
+            unguarded.is_empty(),
+            "skips with no REQUIRE switch:\n{}",
+            unguarded.join("\n")
+        );
+    }
+
+    #[test]
+    fn require_names_are_read_from_environ_gets() {
+        let text = r#"if os.environ.get("A_REQUIRE") == "1": x = os.environ.get("PATH")"#;
+        assert_eq!(require_names(text), vec!["A_REQUIRE".to_string()]);
     }
 }
