@@ -17,6 +17,7 @@ mod error;
 mod image_msg;
 mod intrinsics;
 mod noise;
+mod transport;
 
 pub use compress::{
     CONFIG_HEADER_LEN, CompressedDepthOptions, ConfigHeader, DEFAULT_JPEG_QUALITY, INV_DEPTH,
@@ -33,3 +34,4 @@ pub use noise::{
     D435_BASELINE_M, D435_DEPTH_FOCAL_PX, DepthNoise, THESIS_COLOR_NOISE_STD,
     THESIS_DEPTH_NOISE_STD, add_color_noise, add_depth_noise,
 };
+pub use transport::CaptureMerge;

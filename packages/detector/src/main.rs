@@ -10,11 +10,11 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use camera::{Intrinsics, Pixels, decode_image};
+use camera::{CaptureMerge, Intrinsics, Pixels, decode_image};
 use clap::Parser;
 use detector::sync::{Event, FrameHistory, Pairing, Synchronizer};
 use detector::{Detection, Detector, Frame, output};
-use interfaces::sensor_msgs::msg::{CameraInfo, Image};
+use interfaces::sensor_msgs::msg::{CameraInfo, CompressedImage, Image};
 use interfaces::std_msgs::msg::Header;
 use interfaces::strawberry_interfaces::msg::StrawberryDetectionArray;
 use interfaces::tf2_msgs::msg::TFMessage;
@@ -46,6 +46,10 @@ struct Params {
     max_camera_motion_m: f64,
     /// A frame that does not move with the camera, for the stand-in check.
     fixed_frame: String,
+    /// Also take `<color_topic>/compressed` and `<depth_topic>/compressedDepth` (image_transport)
+    /// for the captures whose raw frame was lost: one JPEG is one datagram where a raw frame
+    /// is ~15, so on a lossy network most captures still arrive.
+    compressed_fallback: bool,
     /// Pair colour with depth even for RGB models, for 3D centroids.
     use_depth: bool,
     publish_debug_image: bool,
@@ -67,6 +71,7 @@ impl Default for Params {
             sync_window_ms: 500.0,
             max_camera_motion_m: 0.002,
             fixed_frame: "base_link".into(),
+            compressed_fallback: true,
             use_depth: true,
             publish_debug_image: true,
             publish_markers: true,
@@ -126,6 +131,7 @@ impl NodeParams for Params {
             "depth_topic",
             "camera_info_topic",
             "use_depth",
+            "compressed_fallback",
         ]
     }
 }
@@ -316,6 +322,21 @@ fn run_node() -> anyhow::Result<()> {
     );
     let color_sub = node.subscription::<Image>(&params.color_topic, QosClass::SensorData)?;
     let depth_sub = node.subscription::<Image>(&params.depth_topic, QosClass::SensorData)?;
+    let (color_compressed_sub, depth_compressed_sub) = if params.compressed_fallback {
+        (
+            Some(node.subscription::<CompressedImage>(
+                &format!("{}/compressed", params.color_topic),
+                QosClass::SensorData,
+            )?),
+            Some(node.subscription::<CompressedImage>(
+                &format!("{}/compressedDepth", params.depth_topic),
+                QosClass::SensorData,
+            )?),
+        )
+    } else {
+        (None, None)
+    };
+    let (mut color_merge, mut depth_merge) = (CaptureMerge::new(), CaptureMerge::new());
     let info_sub =
         node.subscription::<CameraInfo>(&params.camera_info_topic, QosClass::Reliable)?;
     let detections_pub =
@@ -369,15 +390,10 @@ fn run_node() -> anyhow::Result<()> {
                 }
             }
         }
+        let mut depths = Vec::new();
         loop {
             match depth_sub.take() {
-                Ok(Some((img, _))) => {
-                    idle = false;
-                    if wait_for_depth {
-                        recent_depths.push(stamp_ns(&img.header), img.clone());
-                    }
-                    events.extend(sync.push_depth(stamp_ns(&img.header), img));
-                }
+                Ok(Some((img, _))) => depths.extend(depth_merge.raw(img)),
                 Ok(None) => break,
                 Err(e) => {
                     faults.bad_depth += 1;
@@ -385,18 +401,45 @@ fn run_node() -> anyhow::Result<()> {
                 }
             }
         }
+        if let Some(sub) = &depth_compressed_sub {
+            detector::sync::take_compressed(
+                sub,
+                &mut depth_merge,
+                &mut depths,
+                &mut faults.bad_depth,
+                "compressedDepth",
+            );
+        }
+        for img in depths {
+            idle = false;
+            if wait_for_depth {
+                recent_depths.push(stamp_ns(&img.header), img.clone());
+            }
+            events.extend(sync.push_depth(stamp_ns(&img.header), img));
+        }
+        let mut colors = Vec::new();
         loop {
             match color_sub.take() {
-                Ok(Some((img, _))) => {
-                    idle = false;
-                    events.extend(sync.push_color(stamp_ns(&img.header), img));
-                }
+                Ok(Some((img, _))) => colors.extend(color_merge.raw(img)),
                 Ok(None) => break,
                 Err(e) => {
                     faults.bad_color += 1;
                     tracing::warn!("undecodable colour message: {e:?}");
                 }
             }
+        }
+        if let Some(sub) = &color_compressed_sub {
+            detector::sync::take_compressed(
+                sub,
+                &mut color_merge,
+                &mut colors,
+                &mut faults.bad_color,
+                "compressed colour",
+            );
+        }
+        for img in colors {
+            idle = false;
+            events.extend(sync.push_color(stamp_ns(&img.header), img));
         }
         // Keep up with the camera: only the newest frame is worth the model's time.
         if events.len() > 1 {
@@ -459,7 +502,7 @@ fn run_node() -> anyhow::Result<()> {
         if last_report.elapsed() > Duration::from_secs(10) {
             let secs = last_report.elapsed().as_secs_f64();
             tracing::info!(
-                "{:.1} frames/s processed ({:.0} ms each; {} with a neighbouring depth frame standing in for a lost one); skipped: {} bad colour, {} bad depth, {} without depth, {} camera_info problems, {} failed, {} dropped to keep up",
+                "{:.1} frames/s processed ({:.0} ms each; {} with a neighbouring depth frame standing in for a lost one; colour raw/compressed {}/{}, depth {}/{}); skipped: {} bad colour, {} bad depth, {} without depth, {} camera_info problems, {} failed, {} dropped to keep up",
                 processed as f64 / secs,
                 if processed > 0 {
                     busy.as_secs_f64() * 1e3 / processed as f64
@@ -467,6 +510,10 @@ fn run_node() -> anyhow::Result<()> {
                     0.0
                 },
                 faults.stood_in,
+                color_merge.raw,
+                color_merge.compressed,
+                depth_merge.raw,
+                depth_merge.compressed,
                 faults.bad_color,
                 faults.bad_depth,
                 faults.unpaired,

@@ -3,6 +3,9 @@
 
 use std::collections::VecDeque;
 
+use camera::CaptureMerge;
+use interfaces::sensor_msgs::msg::{CompressedImage, Image};
+
 /// What became of a colour frame.
 #[derive(Debug, PartialEq)]
 pub enum Event<C, D> {
@@ -180,6 +183,34 @@ impl<T> FrameHistory<T> {
     /// Stamp of the newest frame.
     pub fn newest(&self) -> Option<i64> {
         self.frames.back().map(|(s, _)| *s)
+    }
+}
+
+/// A stream's image_transport copy: for each waiting compressed message, the decoded frame of
+/// its capture if `merge` has not delivered that capture yet (`camera::CaptureMerge`).
+pub fn take_compressed(
+    sub: &node_runtime::Subscription<CompressedImage>,
+    merge: &mut CaptureMerge,
+    out: &mut Vec<Image>,
+    bad: &mut u64,
+    what: &str,
+) {
+    loop {
+        match sub.take() {
+            Ok(Some((m, _))) => match merge.compressed(&m) {
+                Some(Ok(img)) => out.push(img),
+                Some(Err(e)) => {
+                    *bad += 1;
+                    tracing::warn!("{what} frame: {e}");
+                }
+                None => {}
+            },
+            Ok(None) => break,
+            Err(e) => {
+                *bad += 1;
+                tracing::warn!("undecodable {what} message: {e:?}");
+            }
+        }
     }
 }
 

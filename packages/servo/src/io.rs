@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use interfaces::control_msgs::action::{FollowJointTrajectory, FollowJointTrajectory_Goal};
 use interfaces::geometry_msgs::msg::{Point, Pose, PoseStamped, Quaternion};
-use interfaces::sensor_msgs::msg::{CameraInfo, Image, JointState};
+use interfaces::sensor_msgs::msg::{CameraInfo, CompressedImage, Image, JointState};
 use interfaces::std_msgs::msg::Header;
 use interfaces::strawberry_interfaces::action::{
     Inspect, Inspect_Feedback, Inspect_Goal, Inspect_Result,
@@ -64,6 +64,10 @@ pub struct Io {
     q: Option<ArmJoints>,
     image: Subscription<Image>,
     image_latest: Option<(Instant, Image)>,
+    /// The images' image_transport copies, for captures whose raw frame was lost.
+    compressed: Option<(Subscription<CompressedImage>, Subscription<CompressedImage>)>,
+    image_merge: camera::CaptureMerge,
+    depth_merge: camera::CaptureMerge,
     depth: Subscription<Image>,
     /// The last few aligned depth frames, to pair with the colour frame by stamp.
     depth_recent: std::collections::VecDeque<Image>,
@@ -154,6 +158,20 @@ impl Io {
             "/camera/camera/aligned_depth_to_color/image_raw",
             QosClass::SensorData,
         )?;
+        let compressed = if node.params().get().compressed_fallback {
+            Some((
+                node.subscription(
+                    "/camera/camera/color/image_raw/compressed",
+                    QosClass::SensorData,
+                )?,
+                node.subscription(
+                    "/camera/camera/aligned_depth_to_color/image_raw/compressedDepth",
+                    QosClass::SensorData,
+                )?,
+            ))
+        } else {
+            None
+        };
         let info = node.subscription("/camera/camera/color/camera_info", QosClass::Reliable)?;
         let reading = node.subscription("/spectrometer/reading", QosClass::Reliable)?;
         let rho = node.params().get().rho;
@@ -175,6 +193,9 @@ impl Io {
             q: None,
             image,
             image_latest: None,
+            compressed,
+            image_merge: Default::default(),
+            depth_merge: Default::default(),
             depth,
             depth_recent: Default::default(),
             info,
@@ -241,24 +262,55 @@ impl Io {
                 Err(e) => self.bad("joint state", e),
             }
         }
+        let (mut images, mut depths) = (Vec::new(), Vec::new());
         loop {
             match self.image.take() {
-                Ok(Some((m, _))) => self.image_latest = Some((Instant::now(), m)),
+                Ok(Some((m, _))) => images.extend(self.image_merge.raw(m)),
                 Ok(None) => break,
                 Err(e) => self.bad("image", e),
             }
         }
         loop {
             match self.depth.take() {
-                Ok(Some((m, _))) => {
-                    if self.depth_recent.len() == DEPTH_FRAMES_KEPT {
-                        self.depth_recent.pop_front();
-                    }
-                    self.depth_recent.push_back(m);
-                }
+                Ok(Some((m, _))) => depths.extend(self.depth_merge.raw(m)),
                 Ok(None) => break,
                 Err(e) => self.bad("depth image", e),
             }
+        }
+        let mut failed = Vec::new();
+        if let Some((colour_c, depth_c)) = &self.compressed {
+            for (sub, merge, out) in [
+                (colour_c, &mut self.image_merge, &mut images),
+                (depth_c, &mut self.depth_merge, &mut depths),
+            ] {
+                loop {
+                    match sub.take() {
+                        Ok(Some((m, _))) => match merge.compressed(&m) {
+                            Some(Ok(img)) => out.push(img),
+                            Some(Err(e)) => failed.push(e.to_string()),
+                            None => {}
+                        },
+                        Ok(None) => break,
+                        Err(e) => failed.push(format!("{e:?}")),
+                    }
+                }
+            }
+        }
+        for e in failed {
+            self.bad("compressed image", e);
+        }
+        // Arrival order is capture order on one transport; across the two, the newest stamp.
+        if let Some(m) = images
+            .into_iter()
+            .max_by_key(|m| (m.header.stamp.sec, m.header.stamp.nanosec))
+        {
+            self.image_latest = Some((Instant::now(), m));
+        }
+        for m in depths {
+            if self.depth_recent.len() == DEPTH_FRAMES_KEPT {
+                self.depth_recent.pop_front();
+            }
+            self.depth_recent.push_back(m);
         }
         loop {
             match self.info.take() {

@@ -58,6 +58,9 @@ pub struct Params {
     speed_fraction: f64,
     /// Longest a single arm move may take, s.
     move_timeout: f64,
+    /// Also take the colour and depth images' image_transport copies (`/compressed`,
+    /// `/compressedDepth`) for captures whose raw frame was lost on the network.
+    compressed_fallback: bool,
 }
 
 impl Default for Params {
@@ -78,6 +81,7 @@ impl Default for Params {
             observe_timeout: 3.0,
             speed_fraction: 0.3,
             move_timeout: 20.0,
+            compressed_fallback: true,
         }
     }
 }
@@ -111,7 +115,7 @@ impl NodeParams for Params {
     }
 
     fn read_only() -> &'static [&'static str] {
-        &["model_path"]
+        &["model_path", "compressed_fallback"]
     }
 }
 

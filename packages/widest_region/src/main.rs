@@ -6,10 +6,10 @@
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use camera::{Intrinsics, Pixels, decode_image};
+use camera::{CaptureMerge, Intrinsics, Pixels, decode_image};
 use detector::sync::{FrameHistory, Pairing};
 use interfaces::geometry_msgs::msg::{Point, Pose, Quaternion, Vector3};
-use interfaces::sensor_msgs::msg::{CameraInfo, Image};
+use interfaces::sensor_msgs::msg::{CameraInfo, CompressedImage, Image};
 use interfaces::std_msgs::msg::{ColorRGBA, Header};
 use interfaces::strawberry_interfaces::msg::{
     StrawberryDetectionArray, WidestRegion, WidestRegionArray,
@@ -43,6 +43,9 @@ struct Params {
     /// ...if the camera moved less than this between the two stamps (TF, in target_frame;
     /// a point 0.3 m in front of the camera), so a stand-in never misplaces a berry.
     max_camera_motion_m: f64,
+    /// Also take `<color_topic>/compressed` and `<depth_topic>/compressedDepth` for the
+    /// captures whose raw frame was lost (a JPEG is one datagram, a raw frame ~15).
+    compressed_fallback: bool,
     publish_markers: bool,
     /// Track ids in `target_frame` (which must not move with the camera): largest jump of a
     /// berry between sightings (m) and how long an unseen track lives (s).
@@ -63,6 +66,7 @@ impl Default for Params {
             sync_tolerance_ms: 5.0,
             sync_window_ms: 500.0,
             max_camera_motion_m: 0.002,
+            compressed_fallback: true,
             publish_markers: true,
             track_gate: TrackerConfig::default().gate,
             track_timeout: TrackerConfig::default().timeout,
@@ -117,6 +121,7 @@ impl NodeParams for Params {
             "color_topic",
             "depth_topic",
             "camera_info_topic",
+            "compressed_fallback",
         ]
     }
 }
@@ -180,6 +185,21 @@ fn main() -> anyhow::Result<()> {
         .subscription::<StrawberryDetectionArray>(&params.detections_topic, QosClass::Reliable)?;
     let color_sub = node.subscription::<Image>(&params.color_topic, QosClass::SensorData)?;
     let depth_sub = node.subscription::<Image>(&params.depth_topic, QosClass::SensorData)?;
+    let compressed_subs = if params.compressed_fallback {
+        Some((
+            node.subscription::<CompressedImage>(
+                &format!("{}/compressed", params.color_topic),
+                QosClass::SensorData,
+            )?,
+            node.subscription::<CompressedImage>(
+                &format!("{}/compressedDepth", params.depth_topic),
+                QosClass::SensorData,
+            )?,
+        ))
+    } else {
+        None
+    };
+    let (mut color_merge, mut depth_merge) = (CaptureMerge::new(), CaptureMerge::new());
     let info_sub =
         node.subscription::<CameraInfo>(&params.camera_info_topic, QosClass::Reliable)?;
     let tf_sub = node.subscription::<TFMessage>("/tf", QosClass::Tf)?;
@@ -227,19 +247,43 @@ fn main() -> anyhow::Result<()> {
                 Err(e) => tracing::warn!("undecodable camera_info: {e:?}"),
             }
         }
+        let (mut new_colors, mut new_depths) = (Vec::new(), Vec::new());
         loop {
             match color_sub.take() {
-                Ok(Some((img, _))) => colors.push(stamp_ns(&img.header), img),
+                Ok(Some((img, _))) => new_colors.extend(color_merge.raw(img)),
                 Ok(None) => break,
                 Err(e) => tracing::warn!("undecodable colour message: {e:?}"),
             }
         }
         loop {
             match depth_sub.take() {
-                Ok(Some((img, _))) => depths.push(stamp_ns(&img.header), img),
+                Ok(Some((img, _))) => new_depths.extend(depth_merge.raw(img)),
                 Ok(None) => break,
                 Err(e) => tracing::warn!("undecodable depth message: {e:?}"),
             }
+        }
+        if let Some((color_c, depth_c)) = &compressed_subs {
+            let take = detector::sync::take_compressed;
+            take(
+                color_c,
+                &mut color_merge,
+                &mut new_colors,
+                &mut skipped,
+                "compressed colour",
+            );
+            take(
+                depth_c,
+                &mut depth_merge,
+                &mut new_depths,
+                &mut skipped,
+                "compressedDepth",
+            );
+        }
+        for img in new_colors {
+            colors.push(stamp_ns(&img.header), img);
+        }
+        for img in new_depths {
+            depths.push(stamp_ns(&img.header), img);
         }
         loop {
             let detections = match detections_sub.take() {
@@ -306,7 +350,11 @@ fn main() -> anyhow::Result<()> {
         }
         if last_report.elapsed() > Duration::from_secs(10) {
             tracing::info!(
-                "{published} widest-region sets published ({stand_ins} with a neighbouring frame standing in for a lost one), {skipped} inputs skipped"
+                "{published} widest-region sets published ({stand_ins} with a neighbouring frame standing in for a lost one; colour raw/compressed {}/{}, depth {}/{}), {skipped} inputs skipped",
+                color_merge.raw,
+                color_merge.compressed,
+                depth_merge.raw,
+                depth_merge.compressed
             );
             last_report = Instant::now();
         }

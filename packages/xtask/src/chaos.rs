@@ -15,6 +15,7 @@ use anyhow::{Context, Result, bail};
 /// One level's outcome.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct LevelResult {
+    pub scenario: String,
     pub loss_percent: f64,
     /// Datagrams the namespace's loopback received and dropped (iptables counters).
     pub datagrams: u64,
@@ -153,16 +154,46 @@ fn stop(child: &mut Child, timeout: Duration) {
     let _ = child.wait();
 }
 
-/// One level: the stack and the client in a fresh namespace.
+/// Pids of the processes in namespace `ns` whose command line runs `binary`.
+fn pids_running(ns: &str, binary: &str) -> Vec<String> {
+    let Ok(out) = Command::new("ip").args(["netns", "pids", ns]).output() else {
+        return vec![];
+    };
+    String::from_utf8_lossy(&out.stdout)
+        .split_whitespace()
+        .filter(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|c| {
+                c.split(|&b| b == 0)
+                    .next()
+                    .is_some_and(|exe| exe.ends_with(binary.as_bytes()))
+            })
+        })
+        .map(str::to_owned)
+        .collect()
+}
+
+/// One level: the stack and the client in a fresh namespace. With `freeze_detector_after`,
+/// the detector is stopped (SIGSTOP: alive but silent, as a hung or partitioned node) that
+/// many seconds into the inspection.
+#[allow(clippy::too_many_arguments)]
 fn run_level(
     root: &Path,
     out: &Path,
     loss_percent: f64,
     method: &str,
     timeout_s: f64,
+    freeze_detector_after: Option<f64>,
     interrupted: &AtomicBool,
 ) -> Result<LevelResult> {
-    let name = format!("strawberry-chaos-{}-{}", std::process::id(), loss_percent);
+    let name = format!(
+        "strawberry-chaos-{}-{loss_percent}{}",
+        std::process::id(),
+        if freeze_detector_after.is_some() {
+            "-stopped"
+        } else {
+            ""
+        }
+    );
     let ns = Namespace::create(&name, loss_percent / 100.0)?;
     std::fs::create_dir_all(out)?;
     let bin = root.join("target/debug");
@@ -193,7 +224,21 @@ fn run_level(
         .spawn()
         .context("starting inspect in the namespace")?;
     let started = Instant::now();
+    let mut frozen: Vec<String> = Vec::new();
     let outcome = loop {
+        if let Some(after) = freeze_detector_after
+            && frozen.is_empty()
+            && started.elapsed().as_secs_f64() >= after
+        {
+            frozen = pids_running(&name, "/detector");
+            for pid in &frozen {
+                let _ = Command::new("kill").args(["-STOP", pid]).status();
+            }
+            if frozen.is_empty() {
+                stop(&mut client, Duration::from_secs(5));
+                break Err(anyhow::anyhow!("no detector process found to stop"));
+            }
+        }
         if interrupted.load(Ordering::SeqCst) {
             stop(&mut client, Duration::from_secs(5));
             break Err(anyhow::anyhow!("interrupted"));
@@ -212,6 +257,9 @@ fn run_level(
     };
     let seconds = started.elapsed().as_secs_f64();
     let (datagrams, dropped) = ns.counters();
+    for pid in &frozen {
+        let _ = Command::new("kill").args(["-CONT", pid]).status();
+    }
     stop(&mut launch, Duration::from_secs(20));
     drop(ns);
     let status = outcome?;
@@ -220,6 +268,7 @@ fn run_level(
         let tail = std::fs::read_to_string(out.join("inspect.log")).unwrap_or_default();
         let tail: String = tail.lines().rev().take(5).collect::<Vec<_>>().join(" | ");
         return Ok(LevelResult {
+            scenario: String::new(),
             loss_percent,
             datagrams,
             dropped,
@@ -246,6 +295,7 @@ fn run_level(
         })
         .collect();
     Ok(LevelResult {
+        scenario: String::new(),
         loss_percent,
         datagrams,
         dropped,
@@ -260,6 +310,16 @@ fn run_level(
 
 /// Every level in turn; prints the table and writes `target/chaos/chaos.json`.
 pub fn chaos(root: &Path, levels: &[f64], method: &str, timeout_s: f64) -> Result<()> {
+    let mut runs: Vec<(String, f64, Option<f64>)> = levels
+        .iter()
+        .map(|&l| (format!("{l} % of datagrams dropped"), l, None))
+        .collect();
+    // A dead input: the detector stops answering a third into the no-loss inspection time.
+    runs.push((
+        "no loss, the detector stopped 15 s in".into(),
+        0.0,
+        Some(15.0),
+    ));
     if !super::is_root() {
         bail!("chaos makes network namespaces and iptables rules: run it as root");
     }
@@ -274,13 +334,21 @@ pub fn chaos(root: &Path, levels: &[f64], method: &str, timeout_s: f64) -> Resul
         std::fs::remove_dir_all(&out)?;
     }
     let mut results = Vec::new();
-    for &level in levels {
+    for (what, level, freeze) in runs {
         if interrupted.load(Ordering::SeqCst) {
             break;
         }
-        println!("chaos: {level} % of datagrams dropped ...");
-        let dir = out.join(format!("loss_{level}"));
-        match run_level(root, &dir, level, method, timeout_s, &interrupted) {
+        println!("chaos: {what} ...");
+        let dir = out.join(if freeze.is_some() {
+            "detector_stopped".to_string()
+        } else {
+            format!("loss_{level}")
+        });
+        let run = run_level(root, &dir, level, method, timeout_s, freeze, &interrupted);
+        match run.map(|r| LevelResult {
+            scenario: what.clone(),
+            ..r
+        }) {
             Ok(r) => {
                 println!(
                     "  {} of {} berries inspected in {:.0} s (mean accuracy {:.3}); {} of {} datagrams dropped",
@@ -296,6 +364,7 @@ pub fn chaos(root: &Path, levels: &[f64], method: &str, timeout_s: f64) -> Resul
             Err(e) => {
                 eprintln!("  level {level} %: {e:#}");
                 results.push(LevelResult {
+                    scenario: what.clone(),
                     loss_percent: level,
                     datagrams: 0,
                     dropped: 0,
@@ -328,8 +397,8 @@ fn print_table(results: &[LevelResult]) {
         .find(|r| r.loss_percent == 0.0 && r.seconds > 0.0)
         .map(|r| r.seconds);
     println!(
-        "\n{:>6} {:>9} {:>10} {:>8} {:>9} {:>9}  message / failures",
-        "loss %", "measured", "inspected", "time s", "x no-loss", "accuracy"
+        "\n{:<40} {:>9} {:>10} {:>8} {:>9} {:>9}  message / failures",
+        "scenario", "measured", "inspected", "time s", "x no-loss", "accuracy"
     );
     for r in results {
         let measured = if r.datagrams > 0 {
@@ -341,8 +410,8 @@ fn print_table(results: &[LevelResult]) {
             .filter(|_| r.seconds > 0.0)
             .map_or("-".into(), |b| format!("{:.2}", r.seconds / b));
         println!(
-            "{:>6} {:>9} {:>10} {:>8.0} {:>9} {:>9.3}  {}",
-            r.loss_percent,
+            "{:<40} {:>9} {:>10} {:>8.0} {:>9} {:>9.3}  {}",
+            r.scenario,
             measured,
             format!("{} / {}", r.berries_inspected, r.berries_found),
             r.seconds,
@@ -351,7 +420,7 @@ fn print_table(results: &[LevelResult]) {
             r.message
         );
         for f in &r.failures {
-            println!("{:>56}{f}", "");
+            println!("{:>42}{f}", "");
         }
     }
 }
