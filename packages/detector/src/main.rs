@@ -336,7 +336,7 @@ fn run_node() -> anyhow::Result<()> {
     } else {
         (None, None)
     };
-    let (mut color_merge, mut depth_merge) = (CaptureMerge::new(), CaptureMerge::new());
+    let (mut color_merge, mut depth_merge) = (CaptureMerge::default(), CaptureMerge::default());
     let info_sub =
         node.subscription::<CameraInfo>(&params.camera_info_topic, QosClass::Reliable)?;
     let detections_pub =

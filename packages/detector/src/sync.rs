@@ -186,8 +186,9 @@ impl<T> FrameHistory<T> {
     }
 }
 
-/// A stream's image_transport copy: for each waiting compressed message, the decoded frame of
-/// its capture if `merge` has not delivered that capture yet (`camera::CaptureMerge`).
+/// A stream's image_transport copies: every waiting compressed message goes to `merge`, and
+/// the decoded copies of captures whose raw frame is lost come out into `out`
+/// (`camera::CaptureMerge`); copies that do not decode are counted in `bad` and logged.
 pub fn take_compressed(
     sub: &node_runtime::Subscription<CompressedImage>,
     merge: &mut CaptureMerge,
@@ -195,20 +196,23 @@ pub fn take_compressed(
     bad: &mut u64,
     what: &str,
 ) {
+    let now = std::time::Instant::now();
     loop {
         match sub.take() {
-            Ok(Some((m, _))) => match merge.compressed(&m) {
-                Some(Ok(img)) => out.push(img),
-                Some(Err(e)) => {
-                    *bad += 1;
-                    tracing::warn!("{what} frame: {e}");
-                }
-                None => {}
-            },
+            Ok(Some((m, _))) => merge.compressed(m, now),
             Ok(None) => break,
             Err(e) => {
                 *bad += 1;
                 tracing::warn!("undecodable {what} message: {e:?}");
+            }
+        }
+    }
+    for frame in merge.due(now) {
+        match frame {
+            Ok(img) => out.push(img),
+            Err(e) => {
+                *bad += 1;
+                tracing::warn!("{what} frame: {e}");
             }
         }
     }

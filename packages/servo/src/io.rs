@@ -283,15 +283,18 @@ impl Io {
                 (colour_c, &mut self.image_merge, &mut images),
                 (depth_c, &mut self.depth_merge, &mut depths),
             ] {
+                let now = Instant::now();
                 loop {
                     match sub.take() {
-                        Ok(Some((m, _))) => match merge.compressed(&m) {
-                            Some(Ok(img)) => out.push(img),
-                            Some(Err(e)) => failed.push(e.to_string()),
-                            None => {}
-                        },
+                        Ok(Some((m, _))) => merge.compressed(m, now),
                         Ok(None) => break,
                         Err(e) => failed.push(format!("{e:?}")),
+                    }
+                }
+                for frame in merge.due(now) {
+                    match frame {
+                        Ok(img) => out.push(img),
+                        Err(e) => failed.push(e.to_string()),
                     }
                 }
             }

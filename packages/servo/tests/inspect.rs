@@ -140,6 +140,10 @@ struct World {
     latest: Option<Vec<f64>>,
     berries: Vec<(i32, [f64; 3])>,
     last: Instant,
+    /// Of every three widest-region sets, this many come with every berry invalid for want
+    /// of depth (a depth frame lost on the network).
+    without_depth: u32,
+    sets: u32,
 }
 
 impl World {
@@ -171,6 +175,8 @@ impl World {
             latest: None,
             berries,
             last: Instant::now() - Duration::from_secs(1),
+            without_depth: 0,
+            sets: 0,
         }
     }
 
@@ -185,13 +191,20 @@ impl World {
         self.last = Instant::now();
         let stamp = self.node.now();
         if publishing {
+            self.sets += 1;
+            let depth_lost = self.sets % 3 < self.without_depth;
             let regions = self
                 .berries
                 .iter()
                 .map(|(track, p)| WidestRegion {
                     track_id: *track,
                     class_id: 0,
-                    valid: true,
+                    valid: !depth_lost,
+                    invalid_reason: if depth_lost {
+                        "depth: no depth frame within 500 ms of the detections' stamp".into()
+                    } else {
+                        String::new()
+                    },
                     point_base: PointStamped {
                         header: Header {
                             stamp: stamp.clone(),
@@ -344,6 +357,29 @@ fn perception_silent_mid_servo_aborts_the_berry_with_a_reason_that_names_it() {
         b.reason.starts_with("perception:") && b.reason.contains("detector silent"),
         "{}",
         b.reason
+    );
+}
+
+#[test]
+fn sets_without_depth_are_waited_past_and_only_depth_is_blamed_when_nothing_else_comes() {
+    let mut world = World::new(vec![(7, [1.30, 0.05, 0.95])]);
+    let _arm = Arm::start();
+    let _servo = spawn_servo();
+    let mut client = ActionClient::<Inspect>::new(&mut world.node, "/inspect").unwrap();
+    // Two sets in three have lost their depth frame: the servo takes the third.
+    world.without_depth = 2;
+    let (status, result) = run(&mut world, &mut client, pbvs_goal(), |_, _, _, _| true);
+    assert_eq!(status, GoalStatus::STATUS_SUCCEEDED, "{result:?}");
+    let b = &result.inspections[0];
+    assert_eq!(b.outcome, BerryInspection::OUTCOME_SUCCEEDED, "{b:?}");
+    // Every set without depth: nothing to inspect, and the reason says depth.
+    world.without_depth = 3;
+    let (_, result) = run(&mut world, &mut client, pbvs_goal(), |_, _, _, _| true);
+    assert!(result.inspections.is_empty(), "{result:?}");
+    assert!(
+        result.message.contains("perception") && result.message.contains("depth"),
+        "{}",
+        result.message
     );
 }
 

@@ -199,7 +199,7 @@ fn main() -> anyhow::Result<()> {
     } else {
         None
     };
-    let (mut color_merge, mut depth_merge) = (CaptureMerge::new(), CaptureMerge::new());
+    let (mut color_merge, mut depth_merge) = (CaptureMerge::default(), CaptureMerge::default());
     let info_sub =
         node.subscription::<CameraInfo>(&params.camera_info_topic, QosClass::Reliable)?;
     let tf_sub = node.subscription::<TFMessage>("/tf", QosClass::Tf)?;
