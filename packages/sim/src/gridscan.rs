@@ -187,14 +187,14 @@ pub fn scan_world(
     Ok(positions)
 }
 
+/// A 16-bit depth image in millimetres (0: no return).
+pub type DepthMm = ImageBuffer<Luma<u16>, Vec<u16>>;
+
 /// The accuracy model's training view of a rendered frame: the colour crop and the aligned
 /// depth crop (16-bit, millimetres, 0 where nothing was hit or outside the image), made by
 /// the servo node's own crop ([`servoing::frame_view`]) at ρ from the camera's intrinsics
 /// and the URDF's projector offset.
-pub fn training_view(
-    sim: &Sim,
-    frame: &crate::Frame,
-) -> Result<(RgbImage, ImageBuffer<Luma<u16>, Vec<u16>>), SimError> {
+pub fn training_view(sim: &Sim, frame: &crate::Frame) -> Result<(RgbImage, DepthMm), SimError> {
     let k = crate::intrinsics();
     let below = sim
         .description

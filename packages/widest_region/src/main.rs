@@ -309,12 +309,12 @@ fn main() -> anyhow::Result<()> {
                 .is_ok_and(|m| m <= params.max_camera_motion_m)
             };
             let color_candidates: Vec<&Image> = pairing
-                .candidates(stamp, colors.iter(), &still)
+                .candidates(stamp, colors.iter(), still)
                 .into_iter()
                 .map(|(_, i)| i)
                 .collect();
             let depth_candidates: Vec<&Image> = pairing
-                .candidates(stamp, depths.iter(), &still)
+                .candidates(stamp, depths.iter(), still)
                 .into_iter()
                 .map(|(_, i)| i)
                 .collect();

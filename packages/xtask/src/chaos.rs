@@ -80,7 +80,7 @@ impl Namespace {
         ];
         let status = ns
             .exec("iptables")
-            .args(&rule)
+            .args(rule)
             .status()
             .context("running iptables (Debian package iptables; `cargo xtask setup`)")?;
         if !status.success() {
