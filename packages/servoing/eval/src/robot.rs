@@ -6,7 +6,7 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
-use servoing::{Observation, Result, Robot, ServoError, VIEW_SIDE, View, view_centre};
+use servoing::{Observation, Result, Robot, ServoError, View, view_centre};
 use sim::render::Frame;
 use sim::world::BerryClass;
 use sim::{COLOR_OPTICAL_FRAME, Sim};
@@ -20,6 +20,8 @@ pub struct SimRobot {
     /// Camera pose (base frame) at the last approach: the offset plane's origin.
     camera0: Isometry3<f64>,
     intrinsics: camera::Intrinsics,
+    /// The URDF's projector offset below the camera (the view crop's).
+    below: f64,
     centre: (f64, f64),
     rng: StdRng,
     noise: bool,
@@ -41,11 +43,8 @@ impl SimRobot {
         let camera0 = base.inverse() * sim.frame_pose(COLOR_OPTICAL_FRAME)?;
         let below = sim
             .description
-            .fixed_transform(COLOR_OPTICAL_FRAME, "projector_frame")
-            .map_err(|e| anyhow::anyhow!("{e}"))?
-            .translation
-            .vector
-            .y;
+            .projector_below_camera()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
         let intrinsics = sim::intrinsics();
         let centre = view_centre(
             intrinsics.cx,
@@ -59,6 +58,7 @@ impl SimRobot {
             base,
             camera0,
             intrinsics,
+            below,
             centre,
             rng: StdRng::seed_from_u64(noise_seed),
             noise,
@@ -177,8 +177,14 @@ impl SimRobot {
             });
         }
         // The aligned depth as the topic carries it (16UC1 mm, 0 = no return).
-        let view = View::crop(&frame.rgb, w as u32, h as u32, self.centre, VIEW_SIDE)?.with_depth(
-            View::crop_depth_m(&frame.depth, w as u32, h as u32, self.centre, VIEW_SIDE)?,
+        let k = &self.intrinsics;
+        let view = servoing::frame_view(
+            &frame.rgb,
+            Some(&frame.depth),
+            (w as u32, h as u32),
+            (k.cx, k.cy, k.fy),
+            self.below,
+            servoing::RHO,
         )?;
         self.last_frame = Some(frame);
         Ok((out, view))
