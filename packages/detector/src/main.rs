@@ -548,15 +548,13 @@ fn stand_in_depth(
         tolerance_ns: (params.sync_tolerance_ms * 1e6) as i64,
         window_ns: (params.sync_window_ms * 1e6) as i64,
     };
-    let still = |other: i64| {
-        tf.motion_between(
-            &params.fixed_frame,
-            &color.header.frame_id,
-            (stamp, other),
-            0.3,
-        )
-        .is_ok_and(|m| m <= params.max_camera_motion_m)
-    };
+    let still = detector::sync::camera_still(
+        tf,
+        &params.fixed_frame,
+        &color.header.frame_id,
+        stamp,
+        params.max_camera_motion_m,
+    );
     pairing
         .candidates(stamp, recent.iter(), still)
         .first()

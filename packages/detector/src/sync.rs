@@ -146,6 +146,24 @@ impl Pairing {
     }
 }
 
+/// Camera motion is measured on points this far in front of the camera (the berries' range).
+pub const MOTION_REACH_M: f64 = 0.3;
+
+/// The `still` test of [`Pairing::candidates`] for a frame of `camera_frame` at `stamp`: TF
+/// (in `fixed_frame`) shows the camera moved at most `max_motion_m` between the two stamps.
+pub fn camera_still<'a>(
+    tf: &'a transforms::TfBuffer,
+    fixed_frame: &'a str,
+    camera_frame: &'a str,
+    stamp: i64,
+    max_motion_m: f64,
+) -> impl Fn(i64) -> bool + Copy + 'a {
+    move |other| {
+        tf.motion_between(fixed_frame, camera_frame, (stamp, other), MOTION_REACH_M)
+            .is_ok_and(|m| m <= max_motion_m)
+    }
+}
+
 /// The last frames of one stream by stamp, for [`Pairing::candidates`].
 #[derive(Debug)]
 pub struct FrameHistory<T> {

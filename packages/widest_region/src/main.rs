@@ -168,8 +168,6 @@ fn stamp_ns(h: &Header) -> i64 {
 /// Frames kept per stream so detections (which arrive later) find the images they came from:
 /// a second at 30 Hz.
 const FRAMES_KEPT: usize = 30;
-/// Camera motion is measured on points this far in front of the camera (the berries' range).
-const MOTION_REACH_M: f64 = 0.3;
 
 fn main() -> anyhow::Result<()> {
     let mut node =
@@ -299,15 +297,13 @@ fn main() -> anyhow::Result<()> {
             let pairing = params.pairing();
             let stamp = stamp_ns(&detections.header);
             let camera_frame = detections.header.frame_id.clone();
-            let still = |other: i64| {
-                tf.motion_between(
-                    &params.target_frame,
-                    &camera_frame,
-                    (stamp, other),
-                    MOTION_REACH_M,
-                )
-                .is_ok_and(|m| m <= params.max_camera_motion_m)
-            };
+            let still = detector::sync::camera_still(
+                &tf,
+                &params.target_frame,
+                &camera_frame,
+                stamp,
+                params.max_camera_motion_m,
+            );
             let color_candidates: Vec<&Image> = pairing
                 .candidates(stamp, colors.iter(), still)
                 .into_iter()
