@@ -390,26 +390,13 @@ fn run_node() -> anyhow::Result<()> {
                 }
             }
         }
-        let mut depths = Vec::new();
-        loop {
-            match depth_sub.take() {
-                Ok(Some((img, _))) => depths.extend(depth_merge.raw(img)),
-                Ok(None) => break,
-                Err(e) => {
-                    faults.bad_depth += 1;
-                    tracing::warn!("undecodable depth message: {e:?}");
-                }
-            }
-        }
-        if let Some(sub) = &depth_compressed_sub {
-            detector::sync::take_compressed(
-                sub,
-                &mut depth_merge,
-                &mut depths,
-                &mut faults.bad_depth,
-                "compressedDepth",
-            );
-        }
+        let depths = detector::sync::take_frames(
+            &depth_sub,
+            depth_compressed_sub.as_ref(),
+            &mut depth_merge,
+            &mut faults.bad_depth,
+            "depth",
+        );
         for img in depths {
             idle = false;
             if wait_for_depth {
@@ -417,26 +404,13 @@ fn run_node() -> anyhow::Result<()> {
             }
             events.extend(sync.push_depth(stamp_ns(&img.header), img));
         }
-        let mut colors = Vec::new();
-        loop {
-            match color_sub.take() {
-                Ok(Some((img, _))) => colors.extend(color_merge.raw(img)),
-                Ok(None) => break,
-                Err(e) => {
-                    faults.bad_color += 1;
-                    tracing::warn!("undecodable colour message: {e:?}");
-                }
-            }
-        }
-        if let Some(sub) = &color_compressed_sub {
-            detector::sync::take_compressed(
-                sub,
-                &mut color_merge,
-                &mut colors,
-                &mut faults.bad_color,
-                "compressed colour",
-            );
-        }
+        let colors = detector::sync::take_frames(
+            &color_sub,
+            color_compressed_sub.as_ref(),
+            &mut color_merge,
+            &mut faults.bad_color,
+            "colour",
+        );
         for img in colors {
             idle = false;
             events.extend(sync.push_color(stamp_ns(&img.header), img));

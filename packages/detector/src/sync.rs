@@ -204,6 +204,33 @@ impl<T> FrameHistory<T> {
     }
 }
 
+/// One camera stream's new frames, each capture once: the waiting raw frames, then the decoded
+/// image_transport copies of captures whose raw frame is lost ([`take_compressed`]); frames
+/// that do not decode are counted in `bad` and logged with `what`.
+pub fn take_frames(
+    raw: &node_runtime::Subscription<Image>,
+    compressed: Option<&node_runtime::Subscription<CompressedImage>>,
+    merge: &mut CaptureMerge,
+    bad: &mut u64,
+    what: &str,
+) -> Vec<Image> {
+    let mut out = Vec::new();
+    loop {
+        match raw.take() {
+            Ok(Some((img, _))) => out.extend(merge.raw(img)),
+            Ok(None) => break,
+            Err(e) => {
+                *bad += 1;
+                tracing::warn!("undecodable {what} message: {e:?}");
+            }
+        }
+    }
+    if let Some(sub) = compressed {
+        take_compressed(sub, merge, &mut out, bad, &format!("{what} (compressed)"));
+    }
+    out
+}
+
 /// A stream's image_transport copies: every waiting compressed message goes to `merge`, and
 /// the decoded copies of captures whose raw frame is lost come out into `out`
 /// (`camera::CaptureMerge`); copies that do not decode are counted in `bad` and logged.

@@ -245,38 +245,16 @@ fn main() -> anyhow::Result<()> {
                 Err(e) => tracing::warn!("undecodable camera_info: {e:?}"),
             }
         }
-        let (mut new_colors, mut new_depths) = (Vec::new(), Vec::new());
-        loop {
-            match color_sub.take() {
-                Ok(Some((img, _))) => new_colors.extend(color_merge.raw(img)),
-                Ok(None) => break,
-                Err(e) => tracing::warn!("undecodable colour message: {e:?}"),
-            }
-        }
-        loop {
-            match depth_sub.take() {
-                Ok(Some((img, _))) => new_depths.extend(depth_merge.raw(img)),
-                Ok(None) => break,
-                Err(e) => tracing::warn!("undecodable depth message: {e:?}"),
-            }
-        }
-        if let Some((color_c, depth_c)) = &compressed_subs {
-            let take = detector::sync::take_compressed;
-            take(
-                color_c,
-                &mut color_merge,
-                &mut new_colors,
-                &mut skipped,
-                "compressed colour",
-            );
-            take(
-                depth_c,
-                &mut depth_merge,
-                &mut new_depths,
-                &mut skipped,
-                "compressedDepth",
-            );
-        }
+        let take = detector::sync::take_frames;
+        let (color_c, depth_c) = compressed_subs.as_ref().map(|(c, d)| (c, d)).unzip();
+        let new_colors = take(
+            &color_sub,
+            color_c,
+            &mut color_merge,
+            &mut skipped,
+            "colour",
+        );
+        let new_depths = take(&depth_sub, depth_c, &mut depth_merge, &mut skipped, "depth");
         for img in new_colors {
             colors.push(stamp_ns(&img.header), img);
         }
