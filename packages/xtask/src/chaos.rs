@@ -5,7 +5,7 @@
 //! namespace goes when the level ends, also on failure or Ctrl-C.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -139,21 +139,6 @@ impl Drop for Namespace {
     }
 }
 
-fn stop(child: &mut Child, timeout: Duration) {
-    let _ = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status();
-    let deadline = Instant::now() + timeout;
-    while Instant::now() < deadline {
-        if let Ok(Some(_)) = child.try_wait() {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    let _ = child.kill();
-    let _ = child.wait();
-}
-
 /// Pids of the processes in namespace `ns` whose command line runs `binary`.
 fn pids_running(ns: &str, binary: &str) -> Vec<String> {
     let Ok(out) = Command::new("ip").args(["netns", "pids", ns]).output() else {
@@ -235,19 +220,19 @@ fn run_level(
                 let _ = Command::new("kill").args(["-STOP", pid]).status();
             }
             if frozen.is_empty() {
-                stop(&mut client, Duration::from_secs(5));
+                super::interrupt(&mut client, "inspect", Duration::from_secs(5));
                 break Err(anyhow::anyhow!("no detector process found to stop"));
             }
         }
         if interrupted.load(Ordering::SeqCst) {
-            stop(&mut client, Duration::from_secs(5));
+            super::interrupt(&mut client, "inspect", Duration::from_secs(5));
             break Err(anyhow::anyhow!("interrupted"));
         }
         if let Some(status) = client.try_wait()? {
             break Ok(status);
         }
         if let Some(status) = launch.try_wait()? {
-            stop(&mut client, Duration::from_secs(5));
+            super::interrupt(&mut client, "inspect", Duration::from_secs(5));
             break Err(anyhow::anyhow!(
                 "the stack stopped ({status}) before the inspection ended; see {}",
                 out.join("launch.log").display()
@@ -260,7 +245,7 @@ fn run_level(
     for pid in &frozen {
         let _ = Command::new("kill").args(["-CONT", pid]).status();
     }
-    stop(&mut launch, Duration::from_secs(20));
+    super::interrupt(&mut launch, "launch", Duration::from_secs(20));
     drop(ns);
     let status = outcome?;
     let report = std::fs::read_to_string(out.join("report.json"));
