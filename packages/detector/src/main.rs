@@ -10,15 +10,16 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use camera::{CaptureMerge, Intrinsics, Pixels, decode_image};
+use camera::{Intrinsics, Pixels, decode_image};
 use clap::Parser;
 use detector::sync::{Event, FrameHistory, Pairing, Synchronizer};
 use detector::{Detection, Detector, Frame, output};
-use interfaces::sensor_msgs::msg::{CameraInfo, CompressedImage, Image};
+use interfaces::sensor_msgs::msg::{CameraInfo, Image};
 use interfaces::std_msgs::msg::Header;
 use interfaces::strawberry_interfaces::msg::StrawberryDetectionArray;
 use interfaces::tf2_msgs::msg::TFMessage;
 use interfaces::visualization_msgs::msg::MarkerArray;
+use node_runtime::image_transport::{CopyTopic, ImageStream};
 use node_runtime::{Node, NodeParams, QosClass};
 use serde::{Deserialize, Serialize};
 use vision::yolo::DecodeConfig;
@@ -320,23 +321,19 @@ fn run_node() -> anyhow::Result<()> {
         detector.input_size(),
         detector.names()
     );
-    let color_sub = node.subscription::<Image>(&params.color_topic, QosClass::SensorData)?;
-    let depth_sub = node.subscription::<Image>(&params.depth_topic, QosClass::SensorData)?;
-    let (color_compressed_sub, depth_compressed_sub) = if params.compressed_fallback {
-        (
-            Some(node.subscription::<CompressedImage>(
-                &format!("{}/compressed", params.color_topic),
-                QosClass::SensorData,
-            )?),
-            Some(node.subscription::<CompressedImage>(
-                &format!("{}/compressedDepth", params.depth_topic),
-                QosClass::SensorData,
-            )?),
-        )
-    } else {
-        (None, None)
-    };
-    let (mut color_merge, mut depth_merge) = (CaptureMerge::default(), CaptureMerge::default());
+    let copies = |kind| params.compressed_fallback.then_some(kind);
+    let mut color_stream = ImageStream::new(
+        &mut node,
+        &params.color_topic,
+        copies(CopyTopic::Compressed),
+        "colour",
+    )?;
+    let mut depth_stream = ImageStream::new(
+        &mut node,
+        &params.depth_topic,
+        copies(CopyTopic::CompressedDepth),
+        "depth",
+    )?;
     let info_sub =
         node.subscription::<CameraInfo>(&params.camera_info_topic, QosClass::Reliable)?;
     let detections_pub =
@@ -390,13 +387,7 @@ fn run_node() -> anyhow::Result<()> {
                 }
             }
         }
-        let depths = detector::sync::take_frames(
-            &depth_sub,
-            depth_compressed_sub.as_ref(),
-            &mut depth_merge,
-            &mut faults.bad_depth,
-            "depth",
-        );
+        let depths = depth_stream.take(&mut faults.bad_depth);
         for img in depths {
             idle = false;
             if wait_for_depth {
@@ -404,13 +395,7 @@ fn run_node() -> anyhow::Result<()> {
             }
             events.extend(sync.push_depth(stamp_ns(&img.header), img));
         }
-        let colors = detector::sync::take_frames(
-            &color_sub,
-            color_compressed_sub.as_ref(),
-            &mut color_merge,
-            &mut faults.bad_color,
-            "colour",
-        );
+        let colors = color_stream.take(&mut faults.bad_color);
         for img in colors {
             idle = false;
             events.extend(sync.push_color(stamp_ns(&img.header), img));
@@ -475,6 +460,8 @@ fn run_node() -> anyhow::Result<()> {
         }
         if last_report.elapsed() > Duration::from_secs(10) {
             let secs = last_report.elapsed().as_secs_f64();
+            let (colour_raw, colour_copies) = color_stream.delivered();
+            let (depth_raw, depth_copies) = depth_stream.delivered();
             tracing::info!(
                 "{:.1} frames/s processed ({:.0} ms each; {} with a neighbouring depth frame standing in for a lost one; colour raw/compressed {}/{}, depth {}/{}); skipped: {} bad colour, {} bad depth, {} without depth, {} camera_info problems, {} failed, {} dropped to keep up",
                 processed as f64 / secs,
@@ -484,10 +471,10 @@ fn run_node() -> anyhow::Result<()> {
                     0.0
                 },
                 faults.stood_in,
-                color_merge.raw,
-                color_merge.compressed,
-                depth_merge.raw,
-                depth_merge.compressed,
+                colour_raw,
+                colour_copies,
+                depth_raw,
+                depth_copies,
                 faults.bad_color,
                 faults.bad_depth,
                 faults.unpaired,

@@ -3,9 +3,6 @@
 
 use std::collections::VecDeque;
 
-use camera::CaptureMerge;
-use interfaces::sensor_msgs::msg::{CompressedImage, Image};
-
 /// What became of a colour frame.
 #[derive(Debug, PartialEq)]
 pub enum Event<C, D> {
@@ -201,65 +198,6 @@ impl<T> FrameHistory<T> {
     /// Stamp of the newest frame.
     pub fn newest(&self) -> Option<i64> {
         self.frames.back().map(|(s, _)| *s)
-    }
-}
-
-/// One camera stream's new frames, each capture once: the waiting raw frames, then the decoded
-/// image_transport copies of captures whose raw frame is lost ([`take_compressed`]); frames
-/// that do not decode are counted in `bad` and logged with `what`.
-pub fn take_frames(
-    raw: &node_runtime::Subscription<Image>,
-    compressed: Option<&node_runtime::Subscription<CompressedImage>>,
-    merge: &mut CaptureMerge,
-    bad: &mut u64,
-    what: &str,
-) -> Vec<Image> {
-    let mut out = Vec::new();
-    loop {
-        match raw.take() {
-            Ok(Some((img, _))) => out.extend(merge.raw(img)),
-            Ok(None) => break,
-            Err(e) => {
-                *bad += 1;
-                tracing::warn!("undecodable {what} message: {e:?}");
-            }
-        }
-    }
-    if let Some(sub) = compressed {
-        take_compressed(sub, merge, &mut out, bad, &format!("{what} (compressed)"));
-    }
-    out
-}
-
-/// A stream's image_transport copies: every waiting compressed message goes to `merge`, and
-/// the decoded copies of captures whose raw frame is lost come out into `out`
-/// (`camera::CaptureMerge`); copies that do not decode are counted in `bad` and logged.
-pub fn take_compressed(
-    sub: &node_runtime::Subscription<CompressedImage>,
-    merge: &mut CaptureMerge,
-    out: &mut Vec<Image>,
-    bad: &mut u64,
-    what: &str,
-) {
-    let now = std::time::Instant::now();
-    loop {
-        match sub.take() {
-            Ok(Some((m, _))) => merge.compressed(m, now),
-            Ok(None) => break,
-            Err(e) => {
-                *bad += 1;
-                tracing::warn!("undecodable {what} message: {e:?}");
-            }
-        }
-    }
-    for frame in merge.due(now) {
-        match frame {
-            Ok(img) => out.push(img),
-            Err(e) => {
-                *bad += 1;
-                tracing::warn!("{what} frame: {e}");
-            }
-        }
     }
 }
 

@@ -12,6 +12,7 @@ pub mod action;
 pub mod action_client;
 pub mod args;
 pub mod clock;
+pub mod image_transport;
 pub mod logging;
 mod node;
 pub mod param_services;

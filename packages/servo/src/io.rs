@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use interfaces::control_msgs::action::{FollowJointTrajectory, FollowJointTrajectory_Goal};
 use interfaces::geometry_msgs::msg::{Point, Pose, PoseStamped, Quaternion};
-use interfaces::sensor_msgs::msg::{CameraInfo, CompressedImage, Image, JointState};
+use interfaces::sensor_msgs::msg::{CameraInfo, Image, JointState};
 use interfaces::std_msgs::msg::Header;
 use interfaces::strawberry_interfaces::action::{
     Inspect, Inspect_Feedback, Inspect_Goal, Inspect_Result,
@@ -18,6 +18,7 @@ use interfaces::strawberry_interfaces::msg::{
 use interfaces::trajectory_msgs::msg::{JointTrajectory, JointTrajectoryPoint};
 use kinematics::Kinematics;
 use nalgebra::Vector3;
+use node_runtime::image_transport::{CopyTopic, ImageStream};
 use node_runtime::{
     ActionClient, ActionEvent, ActionServer, GoalId, GoalState, Node, QosClass, Subscription,
 };
@@ -62,13 +63,9 @@ pub struct Io {
     detections_at: Option<Instant>,
     joints: Subscription<JointState>,
     q: Option<ArmJoints>,
-    image: Subscription<Image>,
+    image: ImageStream,
     image_latest: Option<(Instant, Image)>,
-    /// The images' image_transport copies, for captures whose raw frame was lost.
-    compressed: Option<(Subscription<CompressedImage>, Subscription<CompressedImage>)>,
-    image_merge: camera::CaptureMerge,
-    depth_merge: camera::CaptureMerge,
-    depth: Subscription<Image>,
+    depth: ImageStream,
     /// The last few aligned depth frames, to pair with the colour frame by stamp.
     depth_recent: std::collections::VecDeque<Image>,
     info: Subscription<CameraInfo>,
@@ -153,25 +150,23 @@ impl Io {
         let regions = node.subscription("/strawberry/widest_regions", QosClass::Reliable)?;
         let detections = node.subscription("/strawberry/detections", QosClass::Reliable)?;
         let joints = node.subscription("/joint_states", QosClass::Reliable)?;
-        let image = node.subscription("/camera/camera/color/image_raw", QosClass::SensorData)?;
-        let depth = node.subscription(
-            "/camera/camera/aligned_depth_to_color/image_raw",
-            QosClass::SensorData,
+        let copies = |kind| node.params().get().compressed_fallback.then_some(kind);
+        let (colour_copy, depth_copy) = (
+            copies(CopyTopic::Compressed),
+            copies(CopyTopic::CompressedDepth),
+        );
+        let image = ImageStream::new(
+            &mut node,
+            "/camera/camera/color/image_raw",
+            colour_copy,
+            "colour image",
         )?;
-        let compressed = if node.params().get().compressed_fallback {
-            Some((
-                node.subscription(
-                    "/camera/camera/color/image_raw/compressed",
-                    QosClass::SensorData,
-                )?,
-                node.subscription(
-                    "/camera/camera/aligned_depth_to_color/image_raw/compressedDepth",
-                    QosClass::SensorData,
-                )?,
-            ))
-        } else {
-            None
-        };
+        let depth = ImageStream::new(
+            &mut node,
+            "/camera/camera/aligned_depth_to_color/image_raw",
+            depth_copy,
+            "depth image",
+        )?;
         let info = node.subscription("/camera/camera/color/camera_info", QosClass::Reliable)?;
         let reading = node.subscription("/spectrometer/reading", QosClass::Reliable)?;
         let rho = node.params().get().rho;
@@ -193,9 +188,6 @@ impl Io {
             q: None,
             image,
             image_latest: None,
-            compressed,
-            image_merge: Default::default(),
-            depth_merge: Default::default(),
             depth,
             depth_recent: Default::default(),
             info,
@@ -262,46 +254,8 @@ impl Io {
                 Err(e) => self.bad("joint state", e),
             }
         }
-        let (mut images, mut depths) = (Vec::new(), Vec::new());
-        loop {
-            match self.image.take() {
-                Ok(Some((m, _))) => images.extend(self.image_merge.raw(m)),
-                Ok(None) => break,
-                Err(e) => self.bad("image", e),
-            }
-        }
-        loop {
-            match self.depth.take() {
-                Ok(Some((m, _))) => depths.extend(self.depth_merge.raw(m)),
-                Ok(None) => break,
-                Err(e) => self.bad("depth image", e),
-            }
-        }
-        let mut failed = Vec::new();
-        if let Some((colour_c, depth_c)) = &self.compressed {
-            for (sub, merge, out) in [
-                (colour_c, &mut self.image_merge, &mut images),
-                (depth_c, &mut self.depth_merge, &mut depths),
-            ] {
-                let now = Instant::now();
-                loop {
-                    match sub.take() {
-                        Ok(Some((m, _))) => merge.compressed(m, now),
-                        Ok(None) => break,
-                        Err(e) => failed.push(format!("{e:?}")),
-                    }
-                }
-                for frame in merge.due(now) {
-                    match frame {
-                        Ok(img) => out.push(img),
-                        Err(e) => failed.push(e.to_string()),
-                    }
-                }
-            }
-        }
-        for e in failed {
-            self.bad("compressed image", e);
-        }
+        let images = self.image.take(&mut self.bad_messages);
+        let depths = self.depth.take(&mut self.bad_messages);
         // Arrival order is capture order on one transport; across the two, the newest stamp.
         if let Some(m) = images
             .into_iter()

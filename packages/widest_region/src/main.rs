@@ -6,16 +6,17 @@
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use camera::{CaptureMerge, Intrinsics, Pixels, decode_image};
+use camera::{Intrinsics, Pixels, decode_image};
 use detector::sync::{FrameHistory, Pairing};
 use interfaces::geometry_msgs::msg::{Point, Pose, Quaternion, Vector3};
-use interfaces::sensor_msgs::msg::{CameraInfo, CompressedImage, Image};
+use interfaces::sensor_msgs::msg::{CameraInfo, Image};
 use interfaces::std_msgs::msg::{ColorRGBA, Header};
 use interfaces::strawberry_interfaces::msg::{
     StrawberryDetectionArray, WidestRegion, WidestRegionArray,
 };
 use interfaces::tf2_msgs::msg::TFMessage;
 use interfaces::visualization_msgs::msg::{Marker, MarkerArray};
+use node_runtime::image_transport::{CopyTopic, ImageStream};
 use node_runtime::{Node, NodeParams, QosClass};
 use serde::{Deserialize, Serialize};
 use servoing::{Tracker, TrackerConfig};
@@ -181,23 +182,19 @@ fn main() -> anyhow::Result<()> {
     };
     let detections_sub = node
         .subscription::<StrawberryDetectionArray>(&params.detections_topic, QosClass::Reliable)?;
-    let color_sub = node.subscription::<Image>(&params.color_topic, QosClass::SensorData)?;
-    let depth_sub = node.subscription::<Image>(&params.depth_topic, QosClass::SensorData)?;
-    let compressed_subs = if params.compressed_fallback {
-        Some((
-            node.subscription::<CompressedImage>(
-                &format!("{}/compressed", params.color_topic),
-                QosClass::SensorData,
-            )?,
-            node.subscription::<CompressedImage>(
-                &format!("{}/compressedDepth", params.depth_topic),
-                QosClass::SensorData,
-            )?,
-        ))
-    } else {
-        None
-    };
-    let (mut color_merge, mut depth_merge) = (CaptureMerge::default(), CaptureMerge::default());
+    let copies = |kind| params.compressed_fallback.then_some(kind);
+    let mut color_stream = ImageStream::new(
+        &mut node,
+        &params.color_topic,
+        copies(CopyTopic::Compressed),
+        "colour",
+    )?;
+    let mut depth_stream = ImageStream::new(
+        &mut node,
+        &params.depth_topic,
+        copies(CopyTopic::CompressedDepth),
+        "depth",
+    )?;
     let info_sub =
         node.subscription::<CameraInfo>(&params.camera_info_topic, QosClass::Reliable)?;
     let tf_sub = node.subscription::<TFMessage>("/tf", QosClass::Tf)?;
@@ -245,16 +242,8 @@ fn main() -> anyhow::Result<()> {
                 Err(e) => tracing::warn!("undecodable camera_info: {e:?}"),
             }
         }
-        let take = detector::sync::take_frames;
-        let (color_c, depth_c) = compressed_subs.as_ref().map(|(c, d)| (c, d)).unzip();
-        let new_colors = take(
-            &color_sub,
-            color_c,
-            &mut color_merge,
-            &mut skipped,
-            "colour",
-        );
-        let new_depths = take(&depth_sub, depth_c, &mut depth_merge, &mut skipped, "depth");
+        let new_colors = color_stream.take(&mut skipped);
+        let new_depths = depth_stream.take(&mut skipped);
         for img in new_colors {
             colors.push(stamp_ns(&img.header), img);
         }
@@ -324,11 +313,9 @@ fn main() -> anyhow::Result<()> {
         }
         if last_report.elapsed() > Duration::from_secs(10) {
             tracing::info!(
-                "{published} widest-region sets published ({stand_ins} with a neighbouring frame standing in for a lost one; colour raw/compressed {}/{}, depth {}/{}), {skipped} inputs skipped",
-                color_merge.raw,
-                color_merge.compressed,
-                depth_merge.raw,
-                depth_merge.compressed
+                "{published} widest-region sets published ({stand_ins} with a neighbouring frame standing in for a lost one; colour raw/compressed {:?}, depth {:?}), {skipped} inputs skipped",
+                color_stream.delivered(),
+                depth_stream.delivered()
             );
             last_report = Instant::now();
         }
