@@ -5,7 +5,8 @@
 //! λ pixels and converted to metres by the scale factor SF = ρ / f (small-angle, image centre).
 //! At each position: the image around the spectrometer's view, the camera displacement from
 //! the widest region, the range-finder readings and the accuracy (Eq. 4-2). Then pairs
-//! (I1, d = p2 − p1, Acc2) with |d| < 0.5 cm, split 80 / 10 / 10 by berry.
+//! (I1, d = p2 − p1, Acc2) with |d| < 0.5 cm, split 80 / 10 / 10 by world. An export is
+//! resumable and shards across processes ([`GridExport`]).
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -36,6 +37,11 @@ pub struct GridConfig {
     /// eroded mask). Positions just off the berry teach the model where the accuracy falls,
     /// which the displacements GBS and NGVS try reach.
     pub margin: u32,
+    /// Half of each position's distance offset range, metres: with probability one half a
+    /// position (not the widest region itself) is also moved along the view axis by
+    /// U[−j, j], so a model learns what the distance does (3D NGVS, thesis §8.2). 0: the
+    /// thesis's plane at ρ.
+    pub distance_jitter: f64,
 }
 
 impl Default for GridConfig {
@@ -45,6 +51,7 @@ impl Default for GridConfig {
             erosion: 4,
             max_positions: 80,
             margin: 0,
+            distance_jitter: 0.0,
         }
     }
 }
@@ -59,6 +66,9 @@ pub struct Position {
     /// (x right, y down), metres.
     pub dx: f64,
     pub dy: f64,
+    /// Along the view axis (away from the berry), metres; 0 in the thesis's plane.
+    #[serde(default)]
+    pub dz: f64,
     pub accuracy: f64,
     pub penalty_cm: f64,
     pub lrf_a: Vec<f64>,
@@ -148,7 +158,12 @@ pub fn scan_world(
         grid.insert(0, (uw.round().max(0.0) as u32, vw.round().max(0.0) as u32));
         for (index, (u, v)) in grid.into_iter().enumerate() {
             let (dx, dy) = ((u as f64 - uw) * scale, (v as f64 - vw) * scale);
-            let displacement = camera0.rotation * Vector3::new(dx, dy, 0.0);
+            let dz = if index > 0 && config.distance_jitter > 0.0 && rng.random_bool(0.5) {
+                rng.random_range(-config.distance_jitter..config.distance_jitter)
+            } else {
+                0.0
+            };
+            let displacement = camera0.rotation * Vector3::new(dx, dy, dz);
             let view = camera0.rotation * Vector3::z();
             let Ok(q) = crate::scan::camera_ik(
                 &sim.kinematics,
@@ -175,6 +190,7 @@ pub fn scan_world(
                 index: index as u32,
                 dx,
                 dy,
+                dz,
                 accuracy: reading.accuracy,
                 penalty_cm: reading.penalty_cm,
                 lrf_a: reading.lrf_a_ranges.clone(),
@@ -217,7 +233,7 @@ pub fn training_view(sim: &Sim, frame: &crate::Frame) -> Result<(RgbImage, Depth
 }
 
 /// Algorithm 2: `count` pairs (I1, d, Acc2) from positions of the same berry closer than 0.5 cm,
-/// drawn with `rng`; the split is by berry (80 / 10 / 10 on a hash of world seed and berry).
+/// drawn with `rng`; the split is by world ([`split_of_world`]).
 pub fn pairs(positions: &[Position], count: usize, rng: &mut StdRng) -> [String; 3] {
     let mut by_berry: std::collections::BTreeMap<(u64, u32), Vec<&Position>> = Default::default();
     for p in positions {
@@ -252,11 +268,11 @@ pub fn pairs(positions: &[Position], count: usize, rng: &mut StdRng) -> [String;
         let (i, j) = close[rng.random_range(0..close.len())];
         let ps = &by_berry[key];
         let (a, b) = (ps[i], ps[j]);
-        let split = split_of(key.0, key.1);
+        let split = split_of_world(key.0);
         let _ = writeln!(
             out[split],
             "{}",
-            serde_json::json!({"image1": a.image, "depth1": a.depth_image, "dx": b.dx - a.dx, "dy": b.dy - a.dy, "accuracy2": b.accuracy, "world_seed": key.0, "berry": key.1})
+            serde_json::json!({"image1": a.image, "depth1": a.depth_image, "dx": b.dx - a.dx, "dy": b.dy - a.dy, "dz": b.dz - a.dz, "accuracy2": b.accuracy, "world_seed": key.0, "berry": key.1})
         );
     }
     out
@@ -273,6 +289,234 @@ pub fn split_of(world_seed: u64, berry: u32) -> usize {
     }
 }
 
+/// 0 train, 1 val, 2 test — by world (80 / 10 / 10), so no test berry shares a world, its
+/// light or its neighbours with a training berry.
+pub fn split_of_world(world_seed: u64) -> usize {
+    split_of(world_seed, 0)
+}
+
+/// The seed of world `w` of an export seeded with `seed`.
+pub fn world_seed(seed: u64, w: u32) -> u64 {
+    seed.wrapping_mul(7_919).wrapping_add(w as u64)
+}
+
+/// The world parameters of one world of a varied export: occlusion, light, plants and the
+/// share of affected neighbours drawn from the world's seed around `base` (ranges in the
+/// data-set card), so a data set covers the generator's variety, not one setting of it.
+pub fn varied_params(
+    base: &crate::world::WorldParams,
+    world_seed: u64,
+) -> crate::world::WorldParams {
+    let mut rng = StdRng::seed_from_u64(world_seed ^ 0x7A61_0E5C_11D3_90B1);
+    let affected = rng.random_range(0.05..0.30);
+    crate::world::WorldParams {
+        occlusion: rng.random_range(0.0..0.7),
+        light: rng.random_range(0.6..1.4),
+        plants_per_row: rng.random_range(2..=4),
+        class_mix: [0.55 * (1.0 - affected), 0.45 * (1.0 - affected), affected],
+        ..base.clone()
+    }
+}
+
+/// Ranges [`varied_params`] draws from, for the data-set card.
+pub const VARIED_RANGES: &str = "occlusion U[0, 0.7), light U[0.6, 1.4), plants_per_row 2..=4, \
+     affected share U[0.05, 0.30) (ripe : unripe 55 : 45 of the rest)";
+
+/// A grid-scan export: which worlds, how, and where.
+#[derive(Debug, Clone)]
+pub struct GridExport {
+    pub out: std::path::PathBuf,
+    pub seed: u64,
+    pub worlds: u32,
+    pub params: crate::world::WorldParams,
+    /// Draw each world's parameters with [`varied_params`].
+    pub vary: bool,
+    pub grid: GridConfig,
+    /// Algorithm-2 pairs to draw when the export is complete.
+    pub pairs: usize,
+    /// This process scans worlds `w` with `w % count == index` (several processes share one
+    /// export).
+    pub shard: (u32, u32),
+    /// The command line, for the card.
+    pub command: String,
+}
+
+/// What one call of [`GridExport::run`] did.
+#[derive(Debug, Clone, Default)]
+pub struct GridSummary {
+    /// Worlds scanned by this call (the others were already done, or another shard's).
+    pub scanned_now: u32,
+    /// Positions written by this call.
+    pub positions_now: usize,
+    /// Worlds of the export done so far, by any process.
+    pub done: u32,
+    /// Set when every world is done and the merged files and the card are written.
+    pub merged: Option<(usize, usize)>,
+}
+
+/// One finished world, beside its positions (its presence marks the world done).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct WorldDone {
+    world_seed: u64,
+    params: crate::world::WorldParams,
+    berries: usize,
+    positions: usize,
+    seconds: f64,
+}
+
+impl GridExport {
+    fn world_dir(&self) -> std::path::PathBuf {
+        self.out.join("worlds")
+    }
+
+    /// Scan this shard's worlds that are not done yet, each written atomically (a killed run
+    /// loses at most the world it was on), then merge if every world is done.
+    pub fn run(&self, progress: &dyn Fn(u64)) -> Result<GridSummary, SimError> {
+        let out = &self.out;
+        let io = |e: std::io::Error| SimError::Render(format!("{}: {e}", out.display()));
+        let (index, count) = self.shard;
+        if count == 0 || index >= count {
+            return Err(SimError::Render(format!(
+                "shard {index}/{count}: want index < count"
+            )));
+        }
+        std::fs::create_dir_all(self.world_dir()).map_err(io)?;
+        let mut summary = GridSummary::default();
+        for w in (0..self.worlds).filter(|w| w % count == index) {
+            let seed = world_seed(self.seed, w);
+            let done = self.world_dir().join(format!("{seed}.json"));
+            if done.exists() {
+                continue;
+            }
+            let started = std::time::Instant::now();
+            let params = if self.vary {
+                varied_params(&self.params, seed)
+            } else {
+                self.params.clone()
+            };
+            let mut sim = Sim::new(seed, &params)?;
+            // Each world draws its subsets from its own seed: a resumed or sharded export
+            // writes what one uninterrupted run would.
+            let mut rng = StdRng::seed_from_u64(seed ^ 0x5EED_6D1D_0000_0001);
+            let positions = scan_world(&mut sim, &self.grid, out, &mut rng)?;
+            let mut lines = String::new();
+            for p in &positions {
+                let _ = writeln!(lines, "{}", serde_json::to_string(p).expect("json"));
+            }
+            let jsonl = self.world_dir().join(format!("{seed}.jsonl"));
+            write_atomically(&jsonl, lines.as_bytes()).map_err(io)?;
+            let berries = positions
+                .iter()
+                .map(|p| p.berry)
+                .collect::<std::collections::BTreeSet<_>>()
+                .len();
+            let record = WorldDone {
+                world_seed: seed,
+                params,
+                berries,
+                positions: positions.len(),
+                seconds: started.elapsed().as_secs_f64(),
+            };
+            let json = serde_json::to_vec_pretty(&record).expect("json");
+            write_atomically(&done, &json).map_err(io)?;
+            summary.scanned_now += 1;
+            summary.positions_now += positions.len();
+            progress(summary.positions_now as u64);
+        }
+        let finished: Vec<WorldDone> = (0..self.worlds)
+            .filter_map(|w| {
+                let path = self
+                    .world_dir()
+                    .join(format!("{}.json", world_seed(self.seed, w)));
+                std::fs::read(path)
+                    .ok()
+                    .and_then(|b| serde_json::from_slice(&b).ok())
+            })
+            .collect();
+        summary.done = finished.len() as u32;
+        if summary.done == self.worlds {
+            summary.merged = Some(self.merge(&finished)?);
+        }
+        Ok(summary)
+    }
+
+    /// positions.jsonl, the pairs of each split and DATASET.json (the card) from every world.
+    fn merge(&self, worlds: &[WorldDone]) -> Result<(usize, usize), SimError> {
+        let out = &self.out;
+        let io = |e: std::io::Error| SimError::Render(format!("{}: {e}", out.display()));
+        let mut all: Vec<Position> = Vec::new();
+        for w in worlds {
+            let text =
+                std::fs::read_to_string(self.world_dir().join(format!("{}.jsonl", w.world_seed)))
+                    .map_err(io)?;
+            for line in text.lines() {
+                all.push(
+                    serde_json::from_str(line)
+                        .map_err(|e| SimError::Render(format!("world {}: {e}", w.world_seed)))?,
+                );
+            }
+        }
+        let mut lines = String::new();
+        for p in &all {
+            let _ = writeln!(lines, "{}", serde_json::to_string(p).expect("json"));
+        }
+        write_atomically(&out.join("positions.jsonl"), lines.as_bytes()).map_err(io)?;
+        let mut rng = StdRng::seed_from_u64(self.seed);
+        let pairs = pairs(&all, self.pairs, &mut rng);
+        for (i, name) in ["train", "val", "test"].iter().enumerate() {
+            write_atomically(
+                &out.join(format!("pairs_{name}.jsonl")),
+                pairs[i].as_bytes(),
+            )
+            .map_err(io)?;
+        }
+        let pair_count = pairs.iter().map(|p| p.lines().count()).sum();
+        let mut splits = Vec::new();
+        for (s, name) in ["train", "val", "test"].iter().enumerate() {
+            let in_split: Vec<&WorldDone> = worlds
+                .iter()
+                .filter(|w| split_of_world(w.world_seed) == s)
+                .collect();
+            splits.push(serde_json::json!({
+                "split": name,
+                "worlds": in_split.len(),
+                "world_seeds": in_split.iter().map(|w| w.world_seed).collect::<Vec<_>>(),
+                "berries": in_split.iter().map(|w| w.berries).sum::<usize>(),
+                "positions": in_split.iter().map(|w| w.positions).sum::<usize>(),
+                "pairs": pairs[s].lines().count(),
+            }));
+        }
+        let card = serde_json::json!({
+            "what": "grid-scan accuracy data set (thesis Algorithms 1-2), split by world 80/10/10 (sim::gridscan::split_of_world)",
+            "command": self.command,
+            "seed": self.seed,
+            "worlds": self.worlds,
+            "world_seed_rule": "seed * 7919 + w",
+            "varied": self.vary,
+            "varied_ranges": if self.vary { VARIED_RANGES } else { "" },
+            "base_params": self.params,
+            "grid": {"lambda_px": self.grid.lambda, "erosion_px": self.grid.erosion, "margin_px": self.grid.margin, "distance_jitter_m": self.grid.distance_jitter, "max_positions_per_berry": self.grid.max_positions},
+            "berries": worlds.iter().map(|w| w.berries).sum::<usize>(),
+            "positions": all.len(),
+            "pairs": pair_count,
+            "scan_seconds_total": worlds.iter().map(|w| w.seconds).sum::<f64>(),
+            "splits": splits,
+        });
+        write_atomically(
+            &out.join("DATASET.json"),
+            &serde_json::to_vec_pretty(&card).expect("json"),
+        )
+        .map_err(io)?;
+        Ok((all.len(), pair_count))
+    }
+}
+
+fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let tmp = path.with_extension("partial");
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(&tmp, path)
+}
+
 /// Scan `worlds` seeded worlds into `out`: positions.jsonl, images/, pairs_{train,val,test}.jsonl.
 pub fn export_grid(
     out: &Path,
@@ -283,23 +527,17 @@ pub fn export_grid(
     pair_count: usize,
     progress: &dyn Fn(u64),
 ) -> Result<(usize, usize), SimError> {
-    let io = |e: std::io::Error| SimError::Render(format!("{}: {e}", out.display()));
-    std::fs::create_dir_all(out).map_err(io)?;
-    let mut rng = StdRng::seed_from_u64(seed);
-    let mut all = Vec::new();
-    for w in 0..worlds {
-        let mut sim = Sim::new(seed.wrapping_mul(7_919).wrapping_add(w as u64), params)?;
-        all.extend(scan_world(&mut sim, config, out, &mut rng)?);
-        progress(all.len() as u64);
-    }
-    let mut lines = String::new();
-    for p in &all {
-        let _ = writeln!(lines, "{}", serde_json::to_string(p).expect("json"));
-    }
-    std::fs::write(out.join("positions.jsonl"), lines).map_err(io)?;
-    let pairs = pairs(&all, pair_count, &mut rng);
-    for (i, name) in ["train", "val", "test"].iter().enumerate() {
-        std::fs::write(out.join(format!("pairs_{name}.jsonl")), &pairs[i]).map_err(io)?;
-    }
-    Ok((all.len(), pairs.iter().map(|p| p.lines().count()).sum()))
+    let export = GridExport {
+        out: out.to_path_buf(),
+        seed,
+        worlds,
+        params: params.clone(),
+        vary: false,
+        grid: config.clone(),
+        pairs: pair_count,
+        shard: (0, 1),
+        command: String::new(),
+    };
+    let summary = export.run(progress)?;
+    Ok(summary.merged.expect("one shard does every world"))
 }

@@ -236,3 +236,68 @@ fn grid_margin_reaches_off_the_berry() {
         "poor readings: {wider_low} with the margin, {inside_low} without"
     );
 }
+
+#[test]
+fn grid_export_shards_and_resumes_to_what_one_run_writes() {
+    use sim::gridscan::{GridConfig, GridExport};
+    let dir =
+        |name: &str| std::env::temp_dir().join(format!("sim_grid_{name}_{}", std::process::id()));
+    let export = |out: std::path::PathBuf, shard: (u32, u32)| GridExport {
+        out,
+        seed: 21,
+        worlds: 3,
+        params: WorldParams::default(),
+        vary: true,
+        grid: GridConfig {
+            max_positions: 3,
+            distance_jitter: 0.02,
+            ..Default::default()
+        },
+        pairs: 50,
+        shard,
+        command: "test".into(),
+    };
+    let one = dir("one");
+    let summary = export(one.clone(), (0, 1)).run(&|_| {}).unwrap();
+    assert_eq!((summary.scanned_now, summary.done), (3, 3));
+    assert!(summary.merged.is_some());
+    // Two shards: the first leaves the export incomplete, the second merges it.
+    let two = dir("two");
+    let first = export(two.clone(), (0, 2)).run(&|_| {}).unwrap();
+    assert_eq!((first.scanned_now, first.done), (2, 2));
+    assert!(first.merged.is_none());
+    let second = export(two.clone(), (1, 2)).run(&|_| {}).unwrap();
+    assert_eq!((second.scanned_now, second.done), (1, 3));
+    // A rerun (resume after everything is done) scans nothing and merges the same files.
+    let again = export(two.clone(), (0, 1)).run(&|_| {}).unwrap();
+    assert_eq!(again.scanned_now, 0);
+    for file in [
+        "positions.jsonl",
+        "pairs_train.jsonl",
+        "pairs_val.jsonl",
+        "pairs_test.jsonl",
+    ] {
+        assert_eq!(
+            std::fs::read(one.join(file)).unwrap(),
+            std::fs::read(two.join(file)).unwrap(),
+            "{file}"
+        );
+    }
+    let card: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(two.join("DATASET.json")).unwrap()).unwrap();
+    assert_eq!(card["worlds"], 3);
+    assert_eq!(card["splits"].as_array().unwrap().len(), 3);
+    // Distance offsets: some positions moved along the view axis, none by more than 2 cm.
+    let text = std::fs::read_to_string(one.join("positions.jsonl")).unwrap();
+    let dz: Vec<f64> = text
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["dz"]
+                .as_f64()
+                .unwrap()
+        })
+        .collect();
+    assert!(dz.iter().any(|d| *d != 0.0) && dz.iter().all(|d| d.abs() <= 0.02));
+    let _ = std::fs::remove_dir_all(&one);
+    let _ = std::fs::remove_dir_all(&two);
+}

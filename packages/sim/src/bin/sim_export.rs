@@ -36,6 +36,10 @@ struct Cli {
     /// Grid positions from the mask dilated by this many pixels (0: the thesis's eroded mask).
     #[arg(long, default_value_t = 0)]
     grid_margin: u32,
+    /// Grid scan: half of the positions also move along the view axis by up to this many
+    /// metres (0: the thesis's plane at ρ; 3D NGVS learns the distance from these).
+    #[arg(long, default_value_t = 0.0)]
+    distance_jitter: f64,
     /// At most this many grid positions per berry.
     #[arg(long, default_value_t = 80)]
     positions_per_berry: usize,
@@ -45,6 +49,27 @@ struct Cli {
     /// Skip the scene and crop export (grid only).
     #[arg(long)]
     no_scenes: bool,
+    /// Grid scan: draw each world's occlusion, light, plants and affected share from its seed
+    /// (sim::gridscan::VARIED_RANGES) instead of the flags' one setting.
+    #[arg(long)]
+    vary: bool,
+    /// Grid scan: this process scans worlds w with w % N == K (`K/N`); run N processes with
+    /// the same flags to share the work. Worlds already done are skipped (resume), and the
+    /// process that finds every world done merges them.
+    #[arg(long, default_value = "0/1", value_parser = parse_shard)]
+    shard: (u32, u32),
+}
+
+fn parse_shard(text: &str) -> Result<(u32, u32), String> {
+    let (k, n) = text
+        .split_once('/')
+        .ok_or_else(|| format!("shard {text:?}: want K/N, e.g. 0/2"))?;
+    let k: u32 = k.parse().map_err(|e| format!("shard index {k:?}: {e}"))?;
+    let n: u32 = n.parse().map_err(|e| format!("shard count {n:?}: {e}"))?;
+    if n == 0 || k >= n {
+        return Err(format!("shard {k}/{n}: want K < N"));
+    }
+    Ok((k, n))
 }
 
 fn main() -> anyhow::Result<()> {
@@ -86,26 +111,41 @@ fn main() -> anyhow::Result<()> {
             lambda: cli.lambda,
             max_positions: cli.positions_per_berry,
             margin: cli.grid_margin,
+            distance_jitter: cli.distance_jitter,
             ..Default::default()
         };
         let spinner = indicatif::ProgressBar::new_spinner();
         let started = Instant::now();
-        let (positions, pairs) = sim::gridscan::export_grid(
-            &cli.out.join("grid"),
-            cli.seed,
-            cli.worlds,
-            &config.params,
-            &grid,
-            cli.pairs,
-            &|n| spinner.set_message(format!("{n} positions")),
-        )?;
+        let export = sim::gridscan::GridExport {
+            out: cli.out.join("grid"),
+            seed: cli.seed,
+            worlds: cli.worlds,
+            params: config.params.clone(),
+            vary: cli.vary,
+            grid,
+            pairs: cli.pairs,
+            shard: cli.shard,
+            command: std::env::args().collect::<Vec<_>>().join(" "),
+        };
+        let summary = export.run(&|n| spinner.set_message(format!("{n} positions")))?;
         spinner.finish_and_clear();
         let secs = started.elapsed().as_secs_f64();
         println!(
-            "grid scan: {positions} positions, {pairs} pairs in {secs:.1} s ({:.1} s per 1,000 positions) -> {}",
-            secs * 1e3 / positions.max(1) as f64,
-            cli.out.join("grid").display()
+            "grid scan shard {}/{}: {} worlds, {} positions in {secs:.1} s ({:.1} s per 1,000 positions); {} of {} worlds done",
+            cli.shard.0,
+            cli.shard.1,
+            summary.scanned_now,
+            summary.positions_now,
+            secs * 1e3 / summary.positions_now.max(1) as f64,
+            summary.done,
+            cli.worlds,
         );
+        if let Some((positions, pairs)) = summary.merged {
+            println!(
+                "merged: {positions} positions, {pairs} pairs, card DATASET.json -> {}",
+                cli.out.join("grid").display()
+            );
+        }
     }
     Ok(())
 }
