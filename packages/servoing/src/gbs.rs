@@ -29,6 +29,11 @@ pub struct GbsConfig {
     /// --seed 7, 300 berries, GBS minus baseline: always moving −0.032, 0.05 −0.006, 0.08
     /// +0.001, 0.1 +0.002); the model's error (RMSE ~0.1) is as large as the gains it predicts.
     pub min_gain: f64,
+    /// Uncertainty gate: rank the displacements by their predicted gain over staying minus
+    /// `confidence` × the ensemble heads' spread of that gain (a lower confidence bound), and
+    /// move only when the best bound clears `min_gain`. 0 (or a model without heads) is the
+    /// plain rule above.
+    pub confidence: f64,
 }
 
 impl Default for GbsConfig {
@@ -40,6 +45,7 @@ impl Default for GbsConfig {
             nx: 16,
             ny: 20,
             min_gain: 0.1,
+            confidence: 0.0,
         }
     }
 }
@@ -51,6 +57,7 @@ impl GbsConfig {
             half_x: 0.032,
             half_y: 0.039,
             min_gain: -1.0,
+            confidence: 0.0,
             ..GbsConfig::default()
         }
     }
@@ -62,6 +69,12 @@ impl GbsConfig {
             return Err(ServoError::Config(format!(
                 "gbs.min_gain {} must be a number >= -1 (-1: always move)",
                 self.min_gain
+            )));
+        }
+        if !(self.confidence.is_finite() && self.confidence >= 0.0) {
+            return Err(ServoError::Config(format!(
+                "gbs.confidence {} must be a number >= 0 (0: no uncertainty gate)",
+                self.confidence
             )));
         }
         if self.nx < 2 || self.ny < 2 || self.nx * self.ny > 100_000 {
@@ -94,6 +107,10 @@ pub struct GbsOutcome {
     pub grid: Vec<([f64; 2], f64)>,
     /// The prediction for staying at the PBVS pose.
     pub stay: f64,
+    /// The moved-to displacement's predicted gain over staying and the heads' spread of it
+    /// (0, 0 when it stayed).
+    pub gain: f64,
+    pub gain_uncertainty: f64,
 }
 
 /// From the PBVS pose (offset origin): observe, predict the grid, move to its best.
@@ -106,24 +123,32 @@ pub fn gbs(
     config.validate()?;
     let view = robot.view()?;
     let grid = config.grid();
-    let mut asked = grid.clone();
-    asked.push([0.0, 0.0]);
+    let mut asked: Vec<[f64; 3]> = grid.iter().map(|d| [d[0], d[1], 0.0]).collect();
+    asked.push([0.0, 0.0, 0.0]);
     let mut predictions = predict_each(model, &view, &asked)?;
-    let stay = predictions
-        .pop()
-        .expect("asked for the stay prediction")
-        .accuracy;
-    let mut ranked: Vec<(usize, f64)> = predictions
+    let stay_prediction = predictions.pop().expect("asked for the stay prediction");
+    let stay = stay_prediction.accuracy;
+    // (grid index, lower bound of the gain, gain, its spread)
+    let mut ranked: Vec<(usize, f64, f64, f64)> = predictions
         .iter()
         .enumerate()
         .filter(|(_, p)| p.accuracy.is_finite())
-        .map(|(i, p)| (i, p.accuracy))
+        .map(|(i, p)| {
+            let (gain, sigma) = p.gain_over(&stay_prediction);
+            (i, gain - config.confidence * sigma, gain, sigma)
+        })
         .collect();
     if ranked.is_empty() {
         return Err(ServoError::Model("every predicted accuracy is NaN".into()));
     }
     ranked.sort_by(|a, b| b.1.total_cmp(&a.1));
-    if stay.is_finite() && ranked[0].1 < stay + config.min_gain {
+    let grid_out = |predictions: &[crate::Prediction]| {
+        grid.iter()
+            .copied()
+            .zip(predictions.iter().map(|p| p.accuracy))
+            .collect::<Vec<_>>()
+    };
+    if stay.is_finite() && ranked[0].1 < config.min_gain {
         report(
             on_step,
             Step::Gbs {
@@ -134,28 +159,27 @@ pub fn gbs(
         return Ok(GbsOutcome {
             offset: [0.0, 0.0],
             predicted: stay,
-            grid: grid
-                .into_iter()
-                .zip(predictions.iter().map(|p| p.accuracy))
-                .collect(),
+            grid: grid_out(&predictions),
             stay,
+            gain: 0.0,
+            gain_uncertainty: 0.0,
         });
     }
-    // The best predicted displacement the arm can reach: grid corners can lie outside the
-    // workspace; after GBS_MAX_TRIES unreachable ones the last reason is returned.
+    // The best displacement the arm can reach: grid corners can lie outside the workspace;
+    // after GBS_MAX_TRIES unreachable ones the last reason is returned.
     let mut last = String::new();
     let mut chosen = None;
-    for &(i, predicted) in ranked.iter().take(GBS_MAX_TRIES) {
+    for &(i, _, gain, sigma) in ranked.iter().take(GBS_MAX_TRIES) {
         match robot.offset(grid[i]) {
             Ok(()) => {
-                chosen = Some((grid[i], predicted));
+                chosen = Some((grid[i], predictions[i].accuracy, gain, sigma));
                 break;
             }
             Err(ServoError::Unreachable(reason)) => last = reason,
             Err(e) => return Err(e),
         }
     }
-    let Some((best, predicted)) = chosen else {
+    let Some((best, predicted, gain, gain_uncertainty)) = chosen else {
         return Err(ServoError::Unreachable(format!(
             "none of the {GBS_MAX_TRIES} best GBS displacements is reachable: {last}"
         )));
@@ -170,11 +194,10 @@ pub fn gbs(
     Ok(GbsOutcome {
         offset: best,
         predicted,
-        grid: grid
-            .into_iter()
-            .zip(predictions.iter().map(|p| p.accuracy))
-            .collect(),
+        grid: grid_out(&predictions),
         stay,
+        gain,
+        gain_uncertainty,
     })
 }
 
@@ -290,5 +313,39 @@ mod tests {
         let mut model = FieldModel::new([0.001, 0.0], cell.clone());
         let out = gbs(&mut robot, &mut model, &always, &mut |_| go_on()).unwrap();
         assert_ne!(out.offset, [0.0, 0.0]);
+    }
+
+    #[test]
+    fn the_uncertainty_gate_keeps_a_gain_the_heads_disagree_on() {
+        let cell = std::rc::Rc::new(std::cell::Cell::new([0.0, 0.0]));
+        let mut robot = PlaneRobot::new([1.0, 0.0, 0.5]).sharing(cell.clone());
+        // The optimum 9 mm away: a predicted gain of ~0.33 over staying. Heads that spread
+        // by 40 per metre disagree by ~0.25 (std) there.
+        let gated = GbsConfig {
+            confidence: 2.0,
+            ..Default::default()
+        };
+        let mut model = FieldModel::new([0.009, 0.0], cell.clone()).with_heads(40.0);
+        let out = gbs(&mut robot, &mut model, &gated, &mut |_| go_on()).unwrap();
+        assert_eq!(out.offset, [0.0, 0.0], "{out:?}");
+        assert!(robot.offsets.is_empty());
+        // Heads that agree: the same gate moves.
+        let mut model = FieldModel::new([0.009, 0.0], cell.clone()).with_heads(1.0);
+        let out = gbs(&mut robot, &mut model, &gated, &mut |_| go_on()).unwrap();
+        assert!((out.offset[0] - 0.009).abs() < 0.001, "{out:?}");
+        assert!(out.gain > 0.2 && out.gain_uncertainty > 0.0, "{out:?}");
+        // Without the gate the disagreeing heads do not matter (from the PBVS pose again).
+        robot.approach([1.0, 0.0, 0.5], 0.28).unwrap();
+        let mut model = FieldModel::new([0.009, 0.0], cell.clone()).with_heads(40.0);
+        let out = gbs(&mut robot, &mut model, &GbsConfig::default(), &mut |_| {
+            go_on()
+        })
+        .unwrap();
+        assert!((out.offset[0] - 0.009).abs() < 0.001, "{out:?}");
+        let bad = GbsConfig {
+            confidence: -1.0,
+            ..Default::default()
+        };
+        assert!(matches!(bad.validate(), Err(ServoError::Config(_))));
     }
 }

@@ -38,7 +38,9 @@ mod tracking;
 mod view;
 
 pub use gbs::{GBS_MAX_TRIES, GbsConfig, GbsOutcome, gbs};
-pub use model::{AccuracyModel, DISPLACEMENT_UNIT_M, OnnxAccuracyModel, Prediction};
+pub use model::{
+    AccuracyModel, DISPLACEMENT_UNIT_M, Heads, MAX_HEADS, OnnxAccuracyModel, Prediction, spread,
+};
 pub use ngvs::{NgvsConfig, NgvsOutcome, NgvsSelection, NgvsStop, NgvsVisit, ngvs};
 pub use pbvs::{PbvsConfig, PbvsOutcome, pbvs, track};
 pub use tracking::{Track, Tracker, TrackerConfig};
@@ -94,6 +96,17 @@ pub trait Robot {
     /// Put the camera at `offset` (metres, see the crate docs) from the last approach pose,
     /// same view direction. `[0, 0]` returns to that pose.
     fn offset(&mut self, offset: [f64; 2]) -> Result<()>;
+    /// [`Robot::offset`] and `offset[2]` metres along the view axis (+ = away from the
+    /// berry), for 3D NGVS. A robot that only moves in the plane refuses a distance.
+    fn offset_3d(&mut self, offset: [f64; 3]) -> Result<()> {
+        if offset[2] != 0.0 {
+            return Err(ServoError::Unreachable(format!(
+                "this robot moves the camera only in the plane at rho (asked {:.4} m along the view axis)",
+                offset[2]
+            )));
+        }
+        self.offset([offset[0], offset[1]])
+    }
     /// Observe from where the camera is now.
     fn observe(&mut self) -> Result<Observation>;
     /// The accuracy model's view from where the camera is now (GBS and NGVS need no berry

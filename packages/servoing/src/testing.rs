@@ -137,6 +137,8 @@ pub struct FieldModel {
     offset: Rc<Cell<[f64; 2]>>,
     fail: bool,
     nan: bool,
+    /// Five heads that disagree by this much per metre of displacement (0: no heads).
+    disagreement: f64,
 }
 
 impl FieldModel {
@@ -146,7 +148,14 @@ impl FieldModel {
             offset,
             fail: false,
             nan: false,
+            disagreement: 0.0,
         }
+    }
+    /// An ensemble of five heads whose answers spread by `per_m` × |displacement| (and whose
+    /// gradients spread by `per_m`): the farther the displacement, the less they agree.
+    pub fn with_heads(mut self, per_m: f64) -> Self {
+        self.disagreement = per_m;
+        self
     }
     pub fn failing(mut self) -> Self {
         self.fail = true;
@@ -171,10 +180,25 @@ impl AccuracyModel for FieldModel {
                 let (ex, ey) = (o[0] + d[0] - self.optimum[0], o[1] + d[1] - self.optimum[1]);
                 let a = (-(ex * ex + ey * ey) / (2.0 * s2)).exp();
                 let a = if self.nan { f64::NAN } else { a };
-                Prediction {
-                    accuracy: a,
-                    gradient: [-a * ex / s2, -a * ey / s2],
+                let mut p = Prediction::new(a, [-a * ex / s2, -a * ey / s2]);
+                if self.disagreement > 0.0 {
+                    let mut heads = crate::Heads {
+                        count: 5,
+                        accuracy: [0.0; crate::MAX_HEADS],
+                        gradient: [[0.0; 3]; crate::MAX_HEADS],
+                    };
+                    let r = d[0].hypot(d[1]);
+                    for (k, c) in [-1.0, -0.5, 0.0, 0.5, 1.0].into_iter().enumerate() {
+                        heads.accuracy[k] = a + c * self.disagreement * r;
+                        heads.gradient[k] = [
+                            p.gradient[0] + c * self.disagreement,
+                            p.gradient[1] - c * self.disagreement,
+                            0.0,
+                        ];
+                    }
+                    p.heads = Some(heads);
                 }
+                p
             })
             .collect())
     }
