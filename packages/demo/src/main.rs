@@ -58,7 +58,8 @@ fn method_code(m: &str) -> anyhow::Result<u8> {
         "pbvs" | "baseline" => Inspect_Goal::METHOD_PBVS,
         "gbs" => Inspect_Goal::METHOD_GBS,
         "ngvs" => Inspect_Goal::METHOD_NGVS,
-        other => anyhow::bail!("unknown method {other:?} (pbvs, gbs or ngvs)"),
+        "ngvs3d" => Inspect_Goal::METHOD_NGVS_3D,
+        other => anyhow::bail!("unknown method {other:?} (pbvs, gbs, ngvs or ngvs3d)"),
     })
 }
 

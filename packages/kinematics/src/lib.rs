@@ -546,11 +546,25 @@ impl Kinematics {
     /// From `q`, move the camera by `right` (image x) and `up` (−image y) metres in its image
     /// plane, keeping its viewing direction: the GBS / NGVS displacement.
     pub fn displace_camera(&self, q: &ArmJoints, right: f64, up: f64) -> Result<ArmJoints> {
-        if !right.is_finite() || !up.is_finite() {
-            return Err(Error::InvalidGoal(format!("displacement ({right}, {up})")));
+        self.displace_camera_3d(q, right, up, 0.0)
+    }
+
+    /// [`Self::displace_camera`] and `forward` metres along the view axis (3D NGVS's
+    /// distance step; + = toward what the camera looks at).
+    pub fn displace_camera_3d(
+        &self,
+        q: &ArmJoints,
+        right: f64,
+        up: f64,
+        forward: f64,
+    ) -> Result<ArmJoints> {
+        if !right.is_finite() || !up.is_finite() || !forward.is_finite() {
+            return Err(Error::InvalidGoal(format!(
+                "displacement ({right}, {up}, {forward})"
+            )));
         }
         let pose = self.camera_pose(q);
-        let position = pose.translation.vector + pose.rotation * Vector3::new(right, -up, 0.0);
+        let position = pose.translation.vector + pose.rotation * Vector3::new(right, -up, forward);
         let view = pose.rotation * Vector3::z();
         self.camera_ik(&position, &view, Some(q))
     }

@@ -682,14 +682,19 @@ impl servoing::Robot for RosRobot {
     }
 
     fn offset(&mut self, offset: [f64; 2]) -> servoing::Result<()> {
+        self.offset_3d([offset[0], offset[1], 0.0])
+    }
+
+    fn offset_3d(&mut self, offset: [f64; 3]) -> servoing::Result<()> {
         let base = self
             .approach_q
             .ok_or_else(|| ServoError::Robot("offset before any approach".into()))?;
         let mut io = self.io.borrow_mut();
-        // The crate's offsets are optical (x right, y down); displace_camera takes up.
+        // The crate's offsets are optical (x right, y down, z forward); displace_camera takes
+        // up.
         let q = io
             .kin
-            .displace_camera(&base, offset[0], -offset[1])
+            .displace_camera_3d(&base, offset[0], -offset[1], offset[2])
             .map_err(unreachable)?;
         io.move_to(&q)
     }

@@ -44,12 +44,18 @@ pub struct Params {
     /// NGVS: gradient threshold and iterations.
     gradient_threshold: f64,
     max_iterations: i64,
-    /// NGVS end pose: "own" (the thesis's rule: each pose's own prediction) or "consensus"
-    /// (mean prediction of every image on the way).
+    /// NGVS end pose: "own" (the thesis's rule: each pose's own prediction), "consensus"
+    /// (mean prediction of every image on the way) or "confident" (the ensemble heads'
+    /// lower confidence bound of the gain over the PBVS pose).
     ngvs_selection: String,
     /// GBS moves only when its best displacement beats staying by this predicted margin
     /// (-1: always move, as the thesis).
     gbs_min_gain: f64,
+    /// Uncertainty gates (0: off; a model without heads has none): GBS ranks and moves by
+    /// the gain minus this many of the heads' standard deviations; NGVS steps only when the
+    /// heads agree by this margin that the step gains.
+    gbs_confidence: f64,
+    ngvs_confidence: f64,
     /// Seconds to let the arm settle before observing or reading the spectrometer.
     settle_time: f64,
     /// A fresh widest-region message must come within this after a move, s.
@@ -77,6 +83,8 @@ impl Default for Params {
             max_iterations: n.max_iterations as i64,
             ngvs_selection: "own".into(),
             gbs_min_gain: GbsConfig::default().min_gain,
+            gbs_confidence: GbsConfig::default().confidence,
+            ngvs_confidence: n.confidence,
             settle_time: 0.3,
             observe_timeout: 3.0,
             speed_fraction: 0.3,
@@ -111,6 +119,9 @@ impl NodeParams for Params {
         }
         self.selection()?;
         self.gbs_config().validate().map_err(|e| e.to_string())?;
+        self.ngvs_config(false)
+            .validate()
+            .map_err(|e| e.to_string())?;
         Ok(())
     }
 
@@ -124,8 +135,9 @@ impl Params {
         match self.ngvs_selection.as_str() {
             "consensus" => Ok(NgvsSelection::Consensus),
             "own" => Ok(NgvsSelection::Own),
+            "confident" => Ok(NgvsSelection::Confident),
             other => Err(format!(
-                "ngvs_selection must be \"consensus\" or \"own\", got {other:?}"
+                "ngvs_selection must be \"own\", \"consensus\" or \"confident\", got {other:?}"
             )),
         }
     }
@@ -133,7 +145,20 @@ impl Params {
     fn gbs_config(&self) -> GbsConfig {
         GbsConfig {
             min_gain: self.gbs_min_gain,
+            confidence: self.gbs_confidence,
             ..GbsConfig::default()
+        }
+    }
+
+    fn ngvs_config(&self, distance: bool) -> NgvsConfig {
+        NgvsConfig {
+            max_iterations: self.max_iterations as usize,
+            threshold: self.gradient_threshold,
+            // Checked by validate() on load and on every set.
+            selection: self.selection().unwrap_or(NgvsSelection::Own),
+            confidence: self.ngvs_confidence,
+            distance,
+            ..NgvsConfig::default()
         }
     }
 }
@@ -240,14 +265,8 @@ fn inspect_berry(
             &mut on_step,
         )
         .map(|g| Some((1, g.predicted))),
-        (Inspect_Goal::METHOD_NGVS, Some(model)) => {
-            let mut config = NgvsConfig {
-                max_iterations: params.max_iterations as usize,
-                threshold: params.gradient_threshold,
-                // Checked by validate() on load and on every set.
-                selection: params.selection().unwrap_or(NgvsSelection::Own),
-                ..NgvsConfig::default()
-            };
+        (Inspect_Goal::METHOD_NGVS | Inspect_Goal::METHOD_NGVS_3D, Some(model)) => {
+            let mut config = params.ngvs_config(goal.method == Inspect_Goal::METHOD_NGVS_3D);
             if goal.max_iterations > 0 {
                 config.max_iterations = goal.max_iterations as usize;
             }
@@ -396,7 +415,7 @@ fn main() -> anyhow::Result<()> {
             std::thread::sleep(std::time::Duration::from_millis(10));
             continue;
         };
-        let refuse = goal.method > Inspect_Goal::METHOD_NGVS
+        let refuse = goal.method > Inspect_Goal::METHOD_NGVS_3D
             || (goal.method != Inspect_Goal::METHOD_PBVS && model.is_none());
         if refuse {
             tracing::warn!(

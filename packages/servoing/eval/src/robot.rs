@@ -1,7 +1,12 @@
 //! The simulator as a [`servoing::Robot`]: camera moves through the arm's IK (teleported, as
 //! the thesis's evaluation scores poses, not trajectories), observations from a rendered
-//! frame with the D435's noise, widest regions from the segmentation as a perfect detector
-//! plus ContourMax-style widest row and the thesis's 4×4 depth average.
+//! frame with the D435's noise, and widest regions from either
+//! - the deployed pipeline ([`Perception::Pipeline`], as the thesis evaluated): the detector
+//!   ONNX on the colour and depth, the widest-region regressor on each ripe or unripe
+//!   berry's expanded box, lifted by the 4×4 depth window on the mask (the `detector` and
+//!   `widest_region` nodes' own library calls); or
+//! - the segmentation as a perfect detector ([`Perception::Truth`]) plus the widest row of
+//!   its silhouette and the same depth window.
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::SeedableRng;
@@ -14,7 +19,40 @@ use sim::{COLOR_OPTICAL_FRAME, Sim};
 /// Fewer visible pixels than this and a berry is not detected.
 const MIN_PIXELS: usize = 60;
 
-pub struct SimRobot {
+/// Where the widest regions come from.
+pub enum Perception {
+    Truth,
+    Pipeline {
+        detector: Box<detector::Detector>,
+        regressor: Box<widest_region::Regressor>,
+    },
+}
+
+impl Perception {
+    /// The deployed detector and widest-region regressor.
+    pub fn pipeline(
+        detector_model: &std::path::Path,
+        regressor_model: &std::path::Path,
+        confidence: f32,
+    ) -> anyhow::Result<Perception> {
+        use anyhow::Context;
+        let config = vision::yolo::DecodeConfig {
+            confidence,
+            ..Default::default()
+        };
+        let detector = detector::Detector::load(detector_model, config)
+            .with_context(|| format!("the detector {}", detector_model.display()))?;
+        let regressor = widest_region::Regressor::load(regressor_model).with_context(|| {
+            format!("the widest-region regressor {}", regressor_model.display())
+        })?;
+        Ok(Perception::Pipeline {
+            detector: Box::new(detector),
+            regressor: Box::new(regressor),
+        })
+    }
+}
+
+pub struct SimRobot<'p> {
     pub sim: Sim,
     base: Isometry3<f64>,
     /// Camera pose (base frame) at the last approach: the offset plane's origin.
@@ -25,6 +63,7 @@ pub struct SimRobot {
     centre: (f64, f64),
     rng: StdRng,
     noise: bool,
+    perception: &'p mut Perception,
     pub last_frame: Option<Frame>,
     pub moves: usize,
 }
@@ -37,8 +76,13 @@ pub struct Detection {
     pub point: [f64; 3],
 }
 
-impl SimRobot {
-    pub fn new(sim: Sim, noise_seed: u64, noise: bool) -> anyhow::Result<SimRobot> {
+impl<'p> SimRobot<'p> {
+    pub fn new(
+        sim: Sim,
+        noise_seed: u64,
+        noise: bool,
+        perception: &'p mut Perception,
+    ) -> anyhow::Result<SimRobot<'p>> {
         let base = sim.frame_pose("base_link")?;
         let camera0 = base.inverse() * sim.frame_pose(COLOR_OPTICAL_FRAME)?;
         let below = sim
@@ -62,6 +106,7 @@ impl SimRobot {
             centre,
             rng: StdRng::seed_from_u64(noise_seed),
             noise,
+            perception,
             last_frame: None,
             moves: 0,
         })
@@ -85,8 +130,8 @@ impl SimRobot {
         self.camera0
     }
 
-    /// Render (with noise) and detect every ripe and unripe berry in view.
-    pub fn detect(&mut self) -> Result<(Vec<Detection>, View)> {
+    /// Render with the D435's noise; depth rounded to the aligned depth topic's millimetres.
+    fn noisy_frame(&mut self) -> Result<Frame> {
         let mut frame = self
             .sim
             .render()
@@ -107,11 +152,57 @@ impl SimRobot {
         for d in &mut frame.depth {
             *d = (*d * 1000.0).round() / 1000.0;
         }
+        Ok(frame)
+    }
+
+    /// The accuracy model's view of a frame (the servo node's crop).
+    fn view_of(&self, frame: &Frame) -> Result<View> {
+        let k = &self.intrinsics;
+        servoing::frame_view(
+            &frame.rgb,
+            Some(&frame.depth),
+            (frame.width as u32, frame.height as u32),
+            (k.cx, k.cy, k.fy),
+            self.below,
+            servoing::RHO,
+        )
+    }
+
+    /// Render (with noise) and detect every ripe and unripe berry in view.
+    pub fn detect(&mut self) -> Result<(Vec<Detection>, View)> {
+        let frame = self.noisy_frame()?;
         let camera = self
             .sim
             .frame_pose(COLOR_OPTICAL_FRAME)
             .map_err(|e| ServoError::Robot(e.to_string()))?;
         let owner = self.sim.berry_of_geom().to_vec();
+        let out = match &mut *self.perception {
+            Perception::Truth => self.truth_detections(&frame, &camera, &owner),
+            Perception::Pipeline {
+                detector,
+                regressor,
+            } => pipeline_detections(
+                detector,
+                regressor,
+                &frame,
+                &self.intrinsics,
+                &camera,
+                &owner,
+            )?,
+        };
+        let view = self.view_of(&frame)?;
+        self.last_frame = Some(frame);
+        Ok((out, view))
+    }
+
+    /// The segmentation as a perfect detector: every ripe and unripe berry with enough
+    /// visible pixels, at the middle of its silhouette's widest row.
+    fn truth_detections(
+        &self,
+        frame: &Frame,
+        camera: &Isometry3<f64>,
+        owner: &[Option<u32>],
+    ) -> Vec<Detection> {
         let (w, h) = (frame.width, frame.height);
         // Pixel rows' spans per berry id.
         let mut spans: std::collections::BTreeMap<u32, (usize, Vec<(usize, usize)>)> =
@@ -176,18 +267,7 @@ impl SimRobot {
                 point: [p.x, p.y, p.z],
             });
         }
-        // The aligned depth as the topic carries it (16UC1 mm, 0 = no return).
-        let k = &self.intrinsics;
-        let view = servoing::frame_view(
-            &frame.rgb,
-            Some(&frame.depth),
-            (w as u32, h as u32),
-            (k.cx, k.cy, k.fy),
-            self.below,
-            servoing::RHO,
-        )?;
-        self.last_frame = Some(frame);
-        Ok((out, view))
+        out
     }
 
     fn go(&mut self, q: [f64; 5]) {
@@ -237,7 +317,85 @@ impl SimRobot {
     }
 }
 
-impl Robot for SimRobot {
+/// The deployed pipeline on one frame: detector, widest-region regressor on each ripe or
+/// unripe berry, lifted on the mask. Each detection is labelled with the berry most of its
+/// mask covers (bookkeeping only: which berry the evaluation's sample is about).
+fn pipeline_detections(
+    detector: &mut detector::Detector,
+    regressor: &mut widest_region::Regressor,
+    frame: &Frame,
+    intrinsics: &camera::Intrinsics,
+    camera: &Isometry3<f64>,
+    owner: &[Option<u32>],
+) -> Result<Vec<Detection>> {
+    let (w, h) = (frame.width as u32, frame.height as u32);
+    // The aligned depth topic's zeros are "no return" (NaN to the detector).
+    let depth: Vec<f32> = frame
+        .depth
+        .iter()
+        .map(|d| {
+            if d.is_finite() && *d > 0.0 {
+                *d
+            } else {
+                f32::NAN
+            }
+        })
+        .collect();
+    let input = detector::Frame {
+        width: w,
+        height: h,
+        rgb: &frame.rgb,
+        depth_m: Some(&depth),
+    };
+    let found = detector
+        .detect(&input, Some(intrinsics))
+        .map_err(|e| ServoError::Perception(format!("detector: {e}")))?;
+    let berries: Vec<&detector::Detection> = found
+        .iter()
+        .filter(|d| matches!(d.class_name.as_str(), "ripe" | "unripe"))
+        .collect();
+    let rgb = image::RgbImage::from_raw(w, h, frame.rgb.clone())
+        .ok_or_else(|| ServoError::Robot("colour frame size".into()))?;
+    let inputs: Vec<(vision::Mask, [f64; 4])> = berries
+        .iter()
+        .map(|d| (d.instance.mask.clone(), d.instance.bbox))
+        .collect();
+    let pixels = widest_region::widest_pixels(
+        widest_region::Method::Regressor,
+        Some(regressor),
+        Some(&rgb),
+        &inputs,
+    )
+    .map_err(|e| ServoError::Perception(format!("widest_region: {e}")))?;
+    let mut out = Vec::new();
+    for ((mask, _), uv) in inputs.iter().zip(pixels) {
+        let Some(uv) = uv else { continue };
+        let Ok(p) = widest_region::lift(uv, &depth, intrinsics, Some(mask)) else {
+            continue;
+        };
+        let mut votes: std::collections::BTreeMap<u32, usize> = Default::default();
+        for (x, y) in mask.pixels() {
+            let g = frame.geom[(y * w + x) as usize];
+            if g >= 0
+                && let Some(id) = owner[g as usize]
+            {
+                *votes.entry(id).or_default() += 1;
+            }
+        }
+        let berry = votes
+            .into_iter()
+            .max_by_key(|v| v.1)
+            .map_or(u32::MAX, |v| v.0);
+        let p = camera * Point3::new(p[0], p[1], p[2]);
+        out.push(Detection {
+            berry,
+            point: [p.x, p.y, p.z],
+        });
+    }
+    Ok(out)
+}
+
+impl Robot for SimRobot<'_> {
     fn approach(&mut self, target: [f64; 3], rho: f64) -> Result<()> {
         let q = self.sim.facing(target, rho).ok_or_else(|| {
             ServoError::Unreachable(format!(
@@ -255,19 +413,31 @@ impl Robot for SimRobot {
     }
 
     fn offset(&mut self, offset: [f64; 2]) -> Result<()> {
+        self.offset_3d([offset[0], offset[1], 0.0])
+    }
+
+    fn offset_3d(&mut self, offset: [f64; 3]) -> Result<()> {
         let r = self.camera0.rotation;
         let position =
-            self.camera0.translation.vector + r * Vector3::new(offset[0], offset[1], 0.0);
+            self.camera0.translation.vector + r * Vector3::new(offset[0], offset[1], offset[2]);
         let q = sim::scan::camera_ik(&self.sim.kinematics, position, r * Vector3::z()).map_err(
             |e| {
                 ServoError::Unreachable(format!(
-                    "camera at offset ({:.3}, {:.3}) m: {e}",
-                    offset[0], offset[1]
+                    "camera at offset ({:.3}, {:.3}, {:.3}) m: {e}",
+                    offset[0], offset[1], offset[2]
                 ))
             },
         )?;
         self.go(q);
         Ok(())
+    }
+
+    /// GBS and NGVS need the view only: no detector run.
+    fn view(&mut self) -> Result<View> {
+        let frame = self.noisy_frame()?;
+        let view = self.view_of(&frame)?;
+        self.last_frame = Some(frame);
+        Ok(view)
     }
 
     fn observe(&mut self) -> Result<Observation> {
