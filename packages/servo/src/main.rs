@@ -150,6 +150,21 @@ impl Params {
         }
     }
 
+    /// The uncertainty gates need an ensemble's heads; a model without them would leave the
+    /// gates silently open.
+    fn gates_need_heads(&self, heads: usize) -> Result<(), String> {
+        let gated = self.gbs_confidence > 0.0
+            || self.ngvs_confidence > 0.0
+            || self.ngvs_selection == "confident";
+        if gated && heads == 0 {
+            return Err(format!(
+                "it has no uncertainty output (ensemble 'heads'), and the gates are set (gbs_confidence {}, ngvs_confidence {}, ngvs_selection {:?}); use a v2 model or set them to 0 / \"own\"",
+                self.gbs_confidence, self.ngvs_confidence, self.ngvs_selection
+            ));
+        }
+        Ok(())
+    }
+
     fn ngvs_config(&self, distance: bool) -> NgvsConfig {
         NgvsConfig {
             max_iterations: self.max_iterations as usize,
@@ -322,6 +337,13 @@ fn run_goal(
 ) -> Inspect_Result {
     let mut robot = RosRobot::new(Rc::clone(io));
     let mut result = Inspect_Result::default();
+    if let (Some(m), true) = (model.as_ref(), goal.method != Inspect_Goal::METHOD_PBVS) {
+        // A live parameter set may have turned a gate on since the model was loaded.
+        if let Err(e) = params.gates_need_heads(m.heads()) {
+            result.message = format!("accuracy model {}: {e}", params.model_path);
+            return result;
+        }
+    }
     let first = match io.borrow_mut().observe_now(params.observe_timeout) {
         Ok(first) => first,
         Err(e) => {
@@ -392,6 +414,11 @@ fn main() -> anyhow::Result<()> {
                 .with_context(|| format!("loading the accuracy model {}", params.model_path))?,
         )
     };
+    if let Some(m) = &model {
+        params
+            .gates_need_heads(m.heads())
+            .map_err(|e| anyhow::anyhow!("accuracy model {}: {e}", params.model_path))?;
+    }
     let kinematics =
         kinematics::Kinematics::load_default().context("loading the arm's kinematics")?;
     let timing = Timing {
