@@ -9,7 +9,7 @@ validation worlds, the test worlds are reported once, at the end.
         --data data/accuracy/v2/grid --out data/accuracy/run_v2
 
 Graph contract: inputs `image` f32 [1, C, 96, 96] (as v1) and `displacement` f32 [N, 3]
-(cm, camera optical x right / y down / z forward; z > 0 moves the camera away from the
+(cm, camera optical x right / y down / z forward; z > 0 moves the camera toward the
 berry); outputs `accuracy` [N] (the heads' mean), `gradient` [N, 3] (its exact derivative
 per cm), `heads` [N, H] and `head_gradients` [N, H, 3] (each head's own, for the
 uncertainty: their spread). The heads' backward pass is written out as matrix products, as
@@ -362,7 +362,7 @@ def main():
     card = json.load(open(os.path.join(args.data, "DATASET.json")))
     meta = {
         "displacement_unit": "cm",
-        "displacement_axes": "camera optical x right, y down, z forward (away from the berry)",
+        "displacement_axes": "camera optical x right, y down, z forward (toward the berry)",
         "view_side": str(SIDE),
         "channels": str(args.channels),
         "image": "RGB float 0-1, NCHW, batch 1" if args.channels == 3 else

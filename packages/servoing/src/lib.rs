@@ -96,7 +96,7 @@ pub trait Robot {
     /// Put the camera at `offset` (metres, see the crate docs) from the last approach pose,
     /// same view direction. `[0, 0]` returns to that pose.
     fn offset(&mut self, offset: [f64; 2]) -> Result<()>;
-    /// [`Robot::offset`] and `offset[2]` metres along the view axis (+ = away from the
+    /// [`Robot::offset`] and `offset[2]` metres along the view axis (optical z: + = toward the
     /// berry), for 3D NGVS. A robot that only moves in the plane refuses a distance.
     fn offset_3d(&mut self, offset: [f64; 3]) -> Result<()> {
         if offset[2] != 0.0 {

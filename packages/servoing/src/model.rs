@@ -19,7 +19,8 @@ pub struct Prediction {
     pub accuracy: f64,
     /// d accuracy / d displacement, per metre, in the displacement's axes.
     pub gradient: [f64; 2],
-    /// d accuracy / d distance (per metre, + = away from the berry); 0 for a planar model.
+    /// d accuracy / d displacement along the view axis (per metre, optical z: + = toward the
+    /// berry); 0 for a planar model.
     pub distance_gradient: f64,
     /// Each ensemble head's own answer (its spread is the model's uncertainty); `None` for a
     /// single-head model.
@@ -111,7 +112,7 @@ pub trait AccuracyModel {
         false
     }
 
-    /// One prediction per displacement `[x, y, distance]` (distance + = away from the berry).
+    /// One prediction per displacement `[x, y, z]` (optical axes: z + = toward the berry).
     /// A planar model answers only displacements in the plane.
     fn predict_3d(&mut self, view: &View, displacements: &[[f64; 3]]) -> Result<Vec<Prediction>> {
         if let Some(d) = displacements.iter().find(|d| d[2] != 0.0) {

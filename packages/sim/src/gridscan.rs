@@ -66,7 +66,7 @@ pub struct Position {
     /// (x right, y down), metres.
     pub dx: f64,
     pub dy: f64,
-    /// Along the view axis (away from the berry), metres; 0 in the thesis's plane.
+    /// Along the view axis (optical z: + = toward the berry), metres; 0 in the thesis's plane.
     #[serde(default)]
     pub dz: f64,
     pub accuracy: f64,
