@@ -173,6 +173,24 @@ pub fn frame_view(
     rho: f64,
 ) -> Result<View> {
     let centre = view_centre(cx, cy, fy, projector_below_camera, rho);
+    // The model never saw padding: a crop that leaves the image is refused, not filled.
+    if centre.0.is_finite() && centre.1.is_finite() {
+        let half = VIEW_SIDE as f64 / 2.0;
+        let (x0, y0) = (
+            (centre.0 - half).round() as i64,
+            (centre.1 - half).round() as i64,
+        );
+        let side = VIEW_SIDE as i64;
+        if x0 < 0 || y0 < 0 || x0 + side > width as i64 || y0 + side > height as i64 {
+            return Err(ServoError::Perception(format!(
+                "the accuracy model's {VIEW_SIDE}x{VIEW_SIDE} view at pixel ({:.0}, {:.0}) leaves the {width}x{height} colour image (columns {x0}..{}, rows {y0}..{}); check camera_info and the projector offset",
+                centre.0,
+                centre.1,
+                x0 + side,
+                y0 + side
+            )));
+        }
+    }
     let view = View::crop(rgb, width, height, centre, VIEW_SIDE)?;
     match depth_m {
         Some(depth) => {
@@ -205,6 +223,22 @@ mod tests {
         let v = View::crop(&rgb, 4, 3, (2.0, 1.5), 2).unwrap();
         // x0 = 1, y0 = round(0.5) = 1 (half away from zero): pixels (1,1),(2,1),(1,2),(2,2).
         assert_eq!([v.rgb[0], v.rgb[3], v.rgb[6], v.rgb[9]], [5, 6, 9, 10]);
+    }
+
+    #[test]
+    fn a_view_that_leaves_the_image_is_refused_with_its_reason() {
+        let (w, h) = (640u32, 480u32);
+        let rgb = vec![90u8; (w * h * 3) as usize];
+        // The D435's principal point and 3 cm below at rho: inside.
+        assert!(frame_view(&rgb, None, (w, h), (320.0, 240.0, 615.0), 0.03, 0.28).is_ok());
+        // A principal point near the bottom edge (a wrong camera_info): refused, not padded.
+        let e = frame_view(&rgb, None, (w, h), (320.0, 470.0, 615.0), 0.03, 0.28).unwrap_err();
+        assert!(
+            matches!(&e, ServoError::Perception(m) if m.contains("leaves the 640x480")),
+            "{e}"
+        );
+        let small = vec![0u8; 80 * 60 * 3];
+        assert!(frame_view(&small, None, (80, 60), (40.0, 30.0, 60.0), 0.03, 0.28).is_err());
     }
 
     #[test]
