@@ -180,12 +180,16 @@ fn main() -> anyhow::Result<()> {
         .map(|b| b.reading.accuracy)
         .collect();
     let mean = measured.iter().sum::<f32>() / measured.len().max(1) as f32;
+    let reached = if measured.is_empty() {
+        "no berry read".to_string()
+    } else {
+        format!("mean accuracy reached {mean:.3}")
+    };
     println!(
-        "\n{}: {} inspected, {} failed, mean accuracy reached {:.3}; {:.0} s ({})",
+        "\n{}: {} inspected, {} failed, {reached}; {:.0} s ({})",
         cli.method.to_uppercase(),
         result.succeeded,
         result.failed,
-        mean,
         seconds,
         result.message
     );

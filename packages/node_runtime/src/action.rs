@@ -36,6 +36,8 @@ struct Goal<R> {
     waiting: Vec<RequestId>,
     /// A new goal awaiting accept/reject, with its send_goal request.
     pending: Option<RequestId>,
+    /// Order in which goals ended (expiry forgets the oldest first).
+    ended: u64,
 }
 
 pub struct ActionServer<A: RosAction> {
@@ -46,6 +48,7 @@ pub struct ActionServer<A: RosAction> {
     feedback: Publisher<A::FeedbackMessage>,
     status: Publisher<GoalStatusArray>,
     goals: BTreeMap<GoalId, Goal<A::Result>>,
+    ended: u64,
 }
 
 fn is_terminal(status: i8) -> bool {
@@ -80,6 +83,7 @@ impl<A: RosAction> ActionServer<A> {
             feedback,
             status,
             goals: BTreeMap::new(),
+            ended: 0,
             name,
         })
     }
@@ -111,6 +115,7 @@ impl<A: RosAction> ActionServer<A> {
                     result: None,
                     waiting: Vec::new(),
                     pending: Some(request_id),
+                    ended: 0,
                 },
             );
             events.push(ActionEvent::Goal { id, goal });
@@ -256,6 +261,8 @@ impl<A: RosAction> ActionServer<A> {
             )));
         }
         goal.status = status;
+        self.ended += 1;
+        goal.ended = self.ended;
         for request_id in goal.waiting.drain(..) {
             let _ = self
                 .get_result
@@ -266,17 +273,31 @@ impl<A: RosAction> ActionServer<A> {
         Ok(())
     }
 
-    /// Forget ended goals (their results can no longer be fetched), keeping the newest `keep`.
+    /// Forget ended goals (their results can no longer be fetched), keeping the `keep` that
+    /// ended last: the oldest go first, whatever their (random) ids.
     pub fn expire(&mut self, keep: usize) {
-        let ended: Vec<GoalId> = self
+        let mut ended: Vec<(u64, GoalId)> = self
             .goals
             .iter()
             .filter(|(_, g)| is_terminal(g.status))
-            .map(|(id, _)| *id)
+            .map(|(id, g)| (g.ended, *id))
             .collect();
-        for id in ended.iter().take(ended.len().saturating_sub(keep)) {
+        ended.sort_unstable();
+        for (_, id) in ended.iter().take(ended.len().saturating_sub(keep)) {
             self.goals.remove(id);
         }
+    }
+
+    /// The ended goals still kept, oldest first.
+    pub fn ended_goals(&self) -> Vec<GoalId> {
+        let mut ended: Vec<(u64, GoalId)> = self
+            .goals
+            .iter()
+            .filter(|(_, g)| is_terminal(g.status))
+            .map(|(id, g)| (g.ended, *id))
+            .collect();
+        ended.sort_unstable();
+        ended.into_iter().map(|(_, id)| id).collect()
     }
 
     fn publish_status(&self) {

@@ -289,3 +289,44 @@ fn malformed_requests_are_dropped_and_the_server_keeps_serving() {
     );
     assert_eq!(response.values[0].string_value, "a");
 }
+
+/// rcl_action keeps the newest results: ended goals expire oldest first, whatever their
+/// random ids.
+#[test]
+fn ended_goals_expire_oldest_first() {
+    use interfaces::strawberry_interfaces::action::{Inspect, Inspect_Goal, Inspect_Result};
+    use node_runtime::{ActionClient, ActionEvent};
+    // SAFETY: set before any thread of this test process reads the environment.
+    unsafe { std::env::set_var("ROS_DOMAIN_ID", domain()) };
+    let mut server_node =
+        Node::<node_runtime::NoParams>::from_args("expiry_server", Vec::<String>::new()).unwrap();
+    let mut server = server_node.action_server::<Inspect>("/expiry").unwrap();
+    let mut client_node =
+        Node::<node_runtime::NoParams>::from_args("expiry_client", Vec::<String>::new()).unwrap();
+    let mut client = ActionClient::<Inspect>::new(&mut client_node, "/expiry").unwrap();
+    let mut sent = Vec::new();
+    for _ in 0..5 {
+        sent.push(client.send_goal(Inspect_Goal::default()).unwrap());
+    }
+    // Accept all, then end them in the reverse of their sending order.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut accepted = Vec::new();
+    while accepted.len() < sent.len() {
+        assert!(Instant::now() < deadline, "goals not received");
+        for event in server.poll(server_node.now()) {
+            if let ActionEvent::Goal { id, .. } = event {
+                server.accept(&id, server_node.now()).unwrap();
+                accepted.push(id);
+            }
+        }
+        client.poll().unwrap();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut order = sent.clone();
+    order.reverse();
+    for id in &order {
+        server.succeed(id, Inspect_Result::default()).unwrap();
+    }
+    server.expire(2);
+    assert_eq!(server.ended_goals(), order[3..].to_vec());
+}

@@ -336,7 +336,9 @@ impl Io {
     pub fn finish(&mut self, id: &GoalId, result: Inspect_Result) {
         let r = if self.cancel_requested {
             self.inspect.canceled(id, result)
-        } else if self.stop {
+        } else if self.stop || result.succeeded == 0 {
+            // Nothing read (every berry failed, or none to inspect): the goal did not do what
+            // it was sent for; the inspections and the message say why.
             self.inspect.abort(id, result)
         } else {
             self.inspect.succeed(id, result)
