@@ -227,13 +227,14 @@ impl World {
                 regions,
             });
         }
-        // A small colour image: a red disc (the berry) on green, as the model's view.
-        let (w, h) = (160u32, 120u32);
+        // A small colour image (the model's 96 px view must fit in it): a red disc (the
+        // berry) on green.
+        let (w, h) = (320u32, 240u32);
         let mut data = Vec::with_capacity((w * h * 3) as usize);
         for y in 0..h {
             for x in 0..w {
-                let (dx, dy) = (x as f64 - 80.0, y as f64 - 70.0);
-                let berry = dx * dx + dy * dy < 30.0 * 30.0;
+                let (dx, dy) = (x as f64 - 160.0, y as f64 - 150.0);
+                let berry = dx * dx + dy * dy < 60.0 * 60.0;
                 data.extend(if berry {
                     [200u8, 30, 40]
                 } else {
@@ -256,7 +257,7 @@ impl World {
         let _ = self.info.publish(CameraInfo {
             width: w,
             height: h,
-            k: [150.0, 0.0, 80.0, 0.0, 150.0, 60.0, 0.0, 0.0, 1.0],
+            k: [300.0, 0.0, 160.0, 0.0, 300.0, 120.0, 0.0, 0.0, 1.0],
             ..Default::default()
         });
         let _ = self.reading.publish(SpectrometerReading {
@@ -349,7 +350,9 @@ fn perception_silent_mid_servo_aborts_the_berry_with_a_reason_that_names_it() {
             .as_ref()
             .is_none_or(|q| (q[0] - HOME[0]).abs() < 1e-3 && (q[1] - HOME[1]).abs() < 1e-3)
     });
-    assert_eq!(status, GoalStatus::STATUS_SUCCEEDED, "{result:?}");
+    // Its only berry failed: the goal is ABORTED, with the berry's reason.
+    assert_eq!(status, GoalStatus::STATUS_ABORTED, "{result:?}");
+    assert_eq!((result.succeeded, result.failed), (0, 1), "{result:?}");
     assert_eq!(result.inspections.len(), 1);
     let b = &result.inspections[0];
     assert_eq!(b.outcome, BerryInspection::OUTCOME_ABORTED, "{b:?}");
@@ -374,7 +377,8 @@ fn sets_without_depth_are_waited_past_and_only_depth_is_blamed_when_nothing_else
     assert_eq!(b.outcome, BerryInspection::OUTCOME_SUCCEEDED, "{b:?}");
     // Every set without depth: nothing to inspect, and the reason says depth.
     world.without_depth = 3;
-    let (_, result) = run(&mut world, &mut client, pbvs_goal(), |_, _, _, _| true);
+    let (status, result) = run(&mut world, &mut client, pbvs_goal(), |_, _, _, _| true);
+    assert_eq!(status, GoalStatus::STATUS_ABORTED, "{result:?}");
     assert!(result.inspections.is_empty(), "{result:?}");
     assert!(
         result.message.contains("perception") && result.message.contains("depth"),
@@ -503,5 +507,69 @@ fn a_refinement_goal_without_a_model_is_refused() {
         }
         assert!(Instant::now() < until, "no answer");
         std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn gates_on_a_model_without_heads_fail_the_start_with_the_reason() {
+    let model = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../models/accuracy/accuracy.onnx"
+    );
+    let output = Command::new(env!("CARGO_BIN_EXE_servo"))
+        .args([
+            "--ros-args",
+            "-p",
+            &format!("model_path:={model}"),
+            "-p",
+            "ngvs_confidence:=1.0",
+        ])
+        .env("ROS_DOMAIN_ID", domain())
+        .output()
+        .expect("servo runs");
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("no uncertainty output") && stderr.contains("ngvs_confidence 1"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn the_v2_model_refines_with_its_gates_and_in_3d() {
+    let model = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../models/accuracy/accuracy_v2.onnx"
+    );
+    let mut world = World::new(vec![(4, [1.30, 0.02, 0.95])]);
+    let _arm = Arm::start();
+    let _servo = spawn_servo_with(&[
+        "-p",
+        &format!("model_path:={model}"),
+        "-p",
+        "ngvs_confidence:=1.0",
+        "-p",
+        "gbs_confidence:=1.0",
+        "-p",
+        "ngvs_selection:=confident",
+    ]);
+    let mut client = ActionClient::<Inspect>::new(&mut world.node, "/inspect").unwrap();
+    for (method, phase) in [
+        (Inspect_Goal::METHOD_GBS, "gbs"),
+        (Inspect_Goal::METHOD_NGVS_3D, "ngvs"),
+    ] {
+        let goal = Inspect_Goal {
+            method,
+            ..Default::default()
+        };
+        let (status, result) = run(&mut world, &mut client, goal, |_, _, _, _| true);
+        assert_eq!(status, GoalStatus::STATUS_SUCCEEDED, "{result:?}");
+        let b = &result.inspections[0];
+        assert_eq!(
+            b.outcome,
+            BerryInspection::OUTCOME_SUCCEEDED,
+            "{phase}: {b:?}"
+        );
+        assert!(b.refinement_iterations >= 1, "{phase}: {b:?}");
     }
 }

@@ -1,4 +1,4 @@
-//! The committed accuracy models (RGB, the default, and RGB-D) through ONNX Runtime: the
+//! The committed accuracy models (v1 RGB and RGB-D, v2 RGB with heads and the distance) through ONNX Runtime: the
 //! gradient output against finite differences of the accuracy output, shapes, and clear errors
 //! for bad models and inputs.
 
@@ -10,10 +10,11 @@ fn model_path() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/accuracy/accuracy.onnx")
 }
 
-/// Both committed models: (path, takes depth).
-fn models() -> [(PathBuf, bool); 2] {
+/// The committed models: (path, takes depth).
+fn models() -> [(PathBuf, bool); 3] {
     [
         (model_path(), false),
+        (v2_path(), false),
         (
             PathBuf::from(env!("CARGO_MANIFEST_DIR"))
                 .join("../../models/accuracy/accuracy_rgbd.onnx"),
@@ -174,4 +175,67 @@ fn missing_corrupt_and_wrong_models_fail_with_the_path() {
         .to_string();
     assert!(e.contains("truncated.onnx"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+fn v2_path() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/accuracy/accuracy_v2.onnx")
+}
+
+/// Model v2: displacements with the distance, an ensemble of heads. The gradient output
+/// (all three axes) against finite differences of the accuracy, and the heads against the
+/// mean they are reported beside.
+#[test]
+fn v2_gradient_over_three_axes_and_heads_are_consistent() {
+    let mut model = OnnxAccuracyModel::load(v2_path(), 1).unwrap();
+    assert!(model.distance_aware());
+    assert!(model.heads() >= 2, "{model:?}");
+    let h = 1e-4;
+    let mut largest: f64 = 0.0;
+    for (shift, d) in [
+        (0, [0.0, 0.0, 0.0]),
+        (8, [0.004, -0.003, 0.01]),
+        (-12, [-0.01, 0.012, -0.015]),
+    ] {
+        let v = view(shift);
+        let at = |m: &mut OnnxAccuracyModel, d: [f64; 3]| m.predict_3d(&v, &[d]).unwrap()[0];
+        let p = at(&mut model, d);
+        let heads = p.heads.expect("an ensemble answers per head");
+        let mean = heads.accuracies().iter().sum::<f64>() / heads.count as f64;
+        assert!((mean - p.accuracy).abs() < 1e-5, "{p:?}");
+        let g = [p.gradient[0], p.gradient[1], p.distance_gradient];
+        for axis in 0..3 {
+            let head_mean =
+                heads.gradients().iter().map(|g| g[axis]).sum::<f64>() / heads.count as f64;
+            assert!((head_mean - g[axis]).abs() < 1e-3 + 1e-4 * g[axis].abs());
+            let (mut a, mut b) = (d, d);
+            a[axis] += h;
+            b[axis] -= h;
+            let fd = (at(&mut model, a).accuracy - at(&mut model, b).accuracy) / (2.0 * h);
+            largest = largest.max(g[axis].abs());
+            assert!(
+                (fd - g[axis]).abs() <= 0.02 + 0.02 * g[axis].abs(),
+                "axis {axis} at {d:?} shift {shift}: analytic {} vs finite difference {fd}",
+                g[axis]
+            );
+        }
+        // The in-plane call is the 3D call with no distance.
+        let planar = model.predict(&v, &[[d[0], d[1]]]).unwrap()[0];
+        let flat = at(&mut model, [d[0], d[1], 0.0]);
+        assert!((planar.accuracy - flat.accuracy).abs() < 1e-6);
+    }
+    assert!(largest > 0.5, "largest gradient {largest} per metre");
+}
+
+/// A planar model refuses a distance instead of ignoring it.
+#[test]
+fn a_planar_model_refuses_a_distance() {
+    let mut model = OnnxAccuracyModel::load(model_path(), 1).unwrap();
+    assert!(!model.distance_aware());
+    assert_eq!(model.heads(), 0);
+    let e = model
+        .predict_3d(&view(0), &[[0.0, 0.0, 0.01]])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("planar"), "{e}");
+    assert!(model.predict_3d(&view(0), &[[0.01, 0.0, 0.0]]).is_ok());
 }
