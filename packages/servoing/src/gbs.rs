@@ -22,6 +22,10 @@ pub struct GbsConfig {
     /// Grid points along x and y (thesis: 320 in all).
     pub nx: usize,
     pub ny: usize,
+    /// 3D GBS (beyond the thesis): also `nz` distances over ±`half_z` metres along the view
+    /// axis (a distance-aware model). `nz` = 1 with `half_z` = 0 is the thesis's plane.
+    pub half_z: f64,
+    pub nz: usize,
     /// Move only when the best displacement's predicted accuracy beats the prediction for
     /// staying (d = 0) by this much. The thesis always moves (-1: accuracies lie in [0, 1]);
     /// a margin near the model's error keeps a good PBVS pose instead of trading it for an
@@ -46,6 +50,8 @@ impl Default for GbsConfig {
             ny: 20,
             min_gain: 0.1,
             confidence: 0.0,
+            half_z: 0.0,
+            nz: 1,
         }
     }
 }
@@ -77,16 +83,23 @@ impl GbsConfig {
                 self.confidence
             )));
         }
-        if self.nx < 2 || self.ny < 2 || self.nx * self.ny > 100_000 {
+        if self.nx < 2 || self.ny < 2 || self.nz == 0 || self.nx * self.ny * self.nz > 100_000 {
             return Err(ServoError::Config(format!(
-                "gbs grid {}x{} must have 2..=100000 points with at least 2 per axis",
-                self.nx, self.ny
+                "gbs grid {}x{}x{} must have 2..=100000 points with at least 2 per in-plane axis and 1 distance",
+                self.nx, self.ny, self.nz
+            )));
+        }
+        if !(self.half_z.is_finite() && self.half_z >= 0.0) || (self.nz > 1) != (self.half_z > 0.0)
+        {
+            return Err(ServoError::Config(format!(
+                "gbs.half_z {} and gbs.nz {}: a distance range needs nz >= 2, and nz = 1 needs half_z = 0",
+                self.half_z, self.nz
             )));
         }
         Ok(())
     }
 
-    /// The grid, row-major over y then x, ends included.
+    /// The in-plane grid, row-major over y then x, ends included.
     pub fn grid(&self) -> Vec<[f64; 2]> {
         let lin = |half: f64, n: usize, i: usize| -half + 2.0 * half * i as f64 / (n - 1) as f64;
         (0..self.ny)
@@ -96,15 +109,33 @@ impl GbsConfig {
             })
             .collect()
     }
+
+    /// The in-plane grid at each distance (one distance, 0, for the thesis's plane).
+    pub fn grid_3d(&self) -> Vec<[f64; 3]> {
+        let plane = self.grid();
+        let distances: Vec<f64> = if self.nz == 1 {
+            vec![0.0]
+        } else {
+            (0..self.nz)
+                .map(|k| -self.half_z + 2.0 * self.half_z * k as f64 / (self.nz - 1) as f64)
+                .collect()
+        };
+        distances
+            .iter()
+            .flat_map(|z| plane.iter().map(move |p| [p[0], p[1], *z]))
+            .collect()
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct GbsOutcome {
     /// The offset moved to (from the PBVS pose) and its predicted accuracy.
     pub offset: [f64; 2],
+    /// Along the view axis (3D GBS; 0 in the plane).
+    pub distance: f64,
     pub predicted: f64,
-    /// The model's accuracy for every grid displacement, in [`GbsConfig::grid`] order.
-    pub grid: Vec<([f64; 2], f64)>,
+    /// The model's accuracy for every grid displacement, in [`GbsConfig::grid_3d`] order.
+    pub grid: Vec<([f64; 3], f64)>,
     /// The prediction for staying at the PBVS pose.
     pub stay: f64,
     /// The moved-to displacement's predicted gain over staying and the heads' spread of it
@@ -121,9 +152,15 @@ pub fn gbs(
     on_step: &mut OnStep<'_>,
 ) -> Result<GbsOutcome> {
     config.validate()?;
+    if config.nz > 1 && !model.distance_aware() {
+        return Err(ServoError::Config(
+            "3D GBS (gbs.nz > 1) needs a distance-aware accuracy model (displacement [N, 3])"
+                .into(),
+        ));
+    }
     let view = robot.view()?;
-    let grid = config.grid();
-    let mut asked: Vec<[f64; 3]> = grid.iter().map(|d| [d[0], d[1], 0.0]).collect();
+    let grid = config.grid_3d();
+    let mut asked = grid.clone();
     asked.push([0.0, 0.0, 0.0]);
     let mut predictions = predict_each(model, &view, &asked)?;
     let stay_prediction = predictions.pop().expect("asked for the stay prediction");
@@ -158,6 +195,7 @@ pub fn gbs(
         )?;
         return Ok(GbsOutcome {
             offset: [0.0, 0.0],
+            distance: 0.0,
             predicted: stay,
             grid: grid_out(&predictions),
             stay,
@@ -170,7 +208,7 @@ pub fn gbs(
     let mut last = String::new();
     let mut chosen = None;
     for &(i, _, gain, sigma) in ranked.iter().take(GBS_MAX_TRIES) {
-        match robot.offset(grid[i]) {
+        match robot.offset_3d(grid[i]) {
             Ok(()) => {
                 chosen = Some((grid[i], predictions[i].accuracy, gain, sigma));
                 break;
@@ -187,12 +225,13 @@ pub fn gbs(
     report(
         on_step,
         Step::Gbs {
-            offset: best,
+            offset: [best[0], best[1]],
             predicted,
         },
     )?;
     Ok(GbsOutcome {
-        offset: best,
+        offset: [best[0], best[1]],
+        distance: best[2],
         predicted,
         grid: grid_out(&predictions),
         stay,
@@ -313,6 +352,34 @@ mod tests {
         let mut model = FieldModel::new([0.001, 0.0], cell.clone());
         let out = gbs(&mut robot, &mut model, &always, &mut |_| go_on()).unwrap();
         assert_ne!(out.offset, [0.0, 0.0]);
+    }
+
+    #[test]
+    fn a_3d_grid_spans_the_distances_and_needs_a_distance_aware_model() {
+        let config = GbsConfig {
+            half_z: 0.01,
+            nz: 5,
+            ..Default::default()
+        };
+        config.validate().unwrap();
+        let g = config.grid_3d();
+        assert_eq!(g.len(), 320 * 5);
+        let zs: std::collections::BTreeSet<i64> =
+            g.iter().map(|d| (d[2] * 1e4).round() as i64).collect();
+        assert_eq!(zs.into_iter().collect::<Vec<_>>(), [-100, -50, 0, 50, 100]);
+        assert!(GbsConfig::default().grid_3d().iter().all(|d| d[2] == 0.0));
+        let cell = std::rc::Rc::new(std::cell::Cell::new([0.0, 0.0]));
+        let mut robot = PlaneRobot::new([1.0, 0.0, 0.5]).sharing(cell.clone());
+        let mut model = FieldModel::new([0.0, 0.0], cell);
+        assert!(matches!(
+            gbs(&mut robot, &mut model, &config, &mut |_| go_on()),
+            Err(ServoError::Config(m)) if m.contains("distance-aware")
+        ));
+        let bad = GbsConfig {
+            half_z: 0.01,
+            ..Default::default()
+        };
+        assert!(matches!(bad.validate(), Err(ServoError::Config(_))));
     }
 
     #[test]

@@ -125,6 +125,11 @@ struct Cli {
     gbs_half_y: f64,
     #[arg(long, default_value_t = GbsConfig::default().min_gain)]
     gbs_min_gain: f64,
+    /// 3D GBS: also this many distances over ±--gbs-half-z metres along the view axis.
+    #[arg(long, default_value_t = 1)]
+    gbs_nz: usize,
+    #[arg(long, default_value_t = 0.0)]
+    gbs_half_z: f64,
     /// NGVS trajectories to draw.
     #[arg(long, default_value_t = 4)]
     trajectories: usize,
@@ -310,7 +315,7 @@ fn run_world(
                     let thesis = match ranked
                         .iter()
                         .take(servoing::GBS_MAX_TRIES)
-                        .find(|g| robot.try_offset(g.0))
+                        .find(|g| robot.offset_3d(g.0).is_ok())
                     {
                         Some(_) => robot.accuracy()?,
                         None => acc,
@@ -416,6 +421,8 @@ fn gbs_config(cli: &Cli) -> GbsConfig {
         half_y: cli.gbs_half_y,
         min_gain: cli.gbs_min_gain,
         confidence: cli.gbs_confidence,
+        half_z: cli.gbs_half_z,
+        nz: cli.gbs_nz,
         ..GbsConfig::default()
     }
 }
@@ -916,8 +923,11 @@ fn main() -> anyhow::Result<()> {
     let methods: Vec<(String, Vec<f64>)> = vec![
         (
             format!(
-                "GBS (min gain {:.2}, confidence {:.1})",
-                cli.gbs_min_gain, cli.gbs_confidence
+                "GBS (±{:.1} cm{}, min gain {:.2}, conf. {:.1})",
+                cli.gbs_half_x * 100.0,
+                if cli.gbs_nz > 1 { ", 3D" } else { "" },
+                cli.gbs_min_gain,
+                cli.gbs_confidence
             ),
             samples.iter().map(|s| s.gbs).collect(),
         ),
@@ -1018,7 +1028,7 @@ fn main() -> anyhow::Result<()> {
         "model": cli.model.display().to_string(),
         "world": {"plants_per_row": cli.plants_per_row, "occlusion": cli.occlusion, "light": cli.light},
         "ngvs": {"gain": cli.ngvs_gain, "clip": cli.ngvs_clip, "threshold": cli.ngvs_threshold, "max_radius": cli.ngvs_max_radius, "max_iterations": cli.ngvs_max_iterations, "selection": format!("{:?}", cli.ngvs_selection), "confidence": cli.ngvs_confidence, "three_d": cli.ngvs_3d},
-        "gbs": {"half_x": cli.gbs_half_x, "half_y": cli.gbs_half_y, "min_gain": cli.gbs_min_gain, "confidence": cli.gbs_confidence},
+        "gbs": {"half_x": cli.gbs_half_x, "half_y": cli.gbs_half_y, "half_z": cli.gbs_half_z, "nz": cli.gbs_nz, "min_gain": cli.gbs_min_gain, "confidence": cli.gbs_confidence},
         "table_6_5_rmse": table65.map(|t| t.0),
         "versus_baseline": versus,
         "headroom_deciles": deciles,
