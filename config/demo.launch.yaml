@@ -31,4 +31,5 @@ nodes:
   - package: servo
     name: servo
     parameters:
-      model_path: models/accuracy/accuracy.onnx
+      # v2: ensemble heads and the distance (models/accuracy/MODEL_CARD.md).
+      model_path: models/accuracy/accuracy_v2.onnx

@@ -56,6 +56,10 @@ pub struct Params {
     /// heads agree by this margin that the step gains.
     gbs_confidence: f64,
     ngvs_confidence: f64,
+    /// 3D GBS: this many distances over ±gbs_half_distance metres along the view axis (1 and
+    /// 0: the thesis's plane); more than one needs a distance-aware model.
+    gbs_distance_steps: i64,
+    gbs_half_distance: f64,
     /// Seconds to let the arm settle before observing or reading the spectrometer.
     settle_time: f64,
     /// A fresh widest-region message must come within this after a move, s.
@@ -85,6 +89,9 @@ impl Default for Params {
             gbs_min_gain: GbsConfig::default().min_gain,
             gbs_confidence: GbsConfig::default().confidence,
             ngvs_confidence: n.confidence,
+            // Chosen on servo_eval's validation worlds (models/accuracy/MODEL_CARD.md).
+            gbs_distance_steps: 5,
+            gbs_half_distance: 0.015,
             settle_time: 0.3,
             observe_timeout: 3.0,
             speed_fraction: 0.3,
@@ -110,6 +117,9 @@ impl NodeParams for Params {
         }
         if self.speed_fraction > 1.0 {
             return Err("speed_fraction must be <= 1".into());
+        }
+        if self.gbs_distance_steps < 1 {
+            return Err("gbs_distance_steps must be >= 1".into());
         }
         if self.max_pbvs_steps < 1 || self.max_iterations < 1 {
             return Err("max_pbvs_steps and max_iterations must be >= 1".into());
@@ -146,12 +156,29 @@ impl Params {
         GbsConfig {
             min_gain: self.gbs_min_gain,
             confidence: self.gbs_confidence,
+            nz: self.gbs_distance_steps.max(1) as usize,
+            half_z: if self.gbs_distance_steps > 1 {
+                self.gbs_half_distance
+            } else {
+                0.0
+            },
             ..GbsConfig::default()
         }
     }
 
     /// The uncertainty gates need an ensemble's heads; a model without them would leave the
     /// gates silently open.
+    /// 3D GBS needs a model that knows the distance.
+    fn gbs_needs_distance(&self, distance_aware: bool) -> Result<(), String> {
+        if self.gbs_distance_steps > 1 && !distance_aware {
+            return Err(format!(
+                "it is planar (displacement [N, 2]) and gbs_distance_steps is {} (3D GBS); use a v2 model or set gbs_distance_steps to 1",
+                self.gbs_distance_steps
+            ));
+        }
+        Ok(())
+    }
+
     fn gates_need_heads(&self, heads: usize) -> Result<(), String> {
         let gated = self.gbs_confidence > 0.0
             || self.ngvs_confidence > 0.0
@@ -339,7 +366,14 @@ fn run_goal(
     let mut result = Inspect_Result::default();
     if let (Some(m), true) = (model.as_ref(), goal.method != Inspect_Goal::METHOD_PBVS) {
         // A live parameter set may have turned a gate on since the model was loaded.
-        if let Err(e) = params.gates_need_heads(m.heads()) {
+        let fits = params.gates_need_heads(m.heads()).and_then(|()| {
+            if goal.method == Inspect_Goal::METHOD_GBS {
+                params.gbs_needs_distance(m.distance_aware())
+            } else {
+                Ok(())
+            }
+        });
+        if let Err(e) = fits {
             result.message = format!("accuracy model {}: {e}", params.model_path);
             return result;
         }
@@ -417,6 +451,7 @@ fn main() -> anyhow::Result<()> {
     if let Some(m) = &model {
         params
             .gates_need_heads(m.heads())
+            .and_then(|()| params.gbs_needs_distance(m.distance_aware()))
             .map_err(|e| anyhow::anyhow!("accuracy model {}: {e}", params.model_path))?;
     }
     let kinematics =

@@ -452,7 +452,13 @@ fn gbs_and_ngvs_refine_with_the_committed_model() {
     );
     let mut world = World::new(vec![(4, [1.30, 0.02, 0.95])]);
     let _arm = Arm::start();
-    let _servo = spawn_servo_with(&["-p", &format!("model_path:={model}")]);
+    // v1 is planar: GBS in the plane.
+    let _servo = spawn_servo_with(&[
+        "-p",
+        &format!("model_path:={model}"),
+        "-p",
+        "gbs_distance_steps:=1",
+    ]);
     let mut client = ActionClient::<Inspect>::new(&mut world.node, "/inspect").unwrap();
     for (method, phase) in [
         (Inspect_Goal::METHOD_GBS, "gbs"),
@@ -531,6 +537,18 @@ fn gates_on_a_model_without_heads_fail_the_start_with_the_reason() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(
         stderr.contains("no uncertainty output") && stderr.contains("ngvs_confidence 1"),
+        "{stderr}"
+    );
+    // 3D GBS (the default) on a planar model: refused at the start too.
+    let output = Command::new(env!("CARGO_BIN_EXE_servo"))
+        .args(["--ros-args", "-p", &format!("model_path:={model}")])
+        .env("ROS_DOMAIN_ID", domain())
+        .output()
+        .expect("servo runs");
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("planar") && stderr.contains("gbs_distance_steps"),
         "{stderr}"
     );
 }

@@ -60,8 +60,8 @@ enum Task {
     },
     /// The simulated inspection demo (the README's main command).
     Demo {
-        /// pbvs, gbs or ngvs.
-        #[arg(long, default_value = "ngvs")]
+        /// pbvs, gbs, ngvs or ngvs3d (NGVS also along the view axis: the validated best).
+        #[arg(long, default_value = "ngvs3d")]
         method: String,
     },
     /// The demo's inspection with 0, 3, 10 and 20 % of datagrams dropped, each level in a
