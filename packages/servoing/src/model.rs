@@ -270,13 +270,13 @@ impl AccuracyModel for OnnxAccuracyModel {
     }
 
     fn predict_3d(&mut self, view: &View, displacements: &[[f64; 3]]) -> Result<Vec<Prediction>> {
-        if self.dims == 2 {
-            if let Some(d) = displacements.iter().find(|d| d[2] != 0.0) {
-                return Err(ServoError::Model(format!(
-                    "displacement {d:?} moves along the view axis and {} is planar (displacement [N, 2])",
-                    self.model.path().display()
-                )));
-            }
+        if self.dims == 2
+            && let Some(d) = displacements.iter().find(|d| d[2] != 0.0)
+        {
+            return Err(ServoError::Model(format!(
+                "displacement {d:?} moves along the view axis and {} is planar (displacement [N, 2])",
+                self.model.path().display()
+            )));
         }
         self.run(view, displacements)
     }
