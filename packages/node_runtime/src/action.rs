@@ -276,14 +276,8 @@ impl<A: RosAction> ActionServer<A> {
     /// Forget ended goals (their results can no longer be fetched), keeping the `keep` that
     /// ended last: the oldest go first, whatever their (random) ids.
     pub fn expire(&mut self, keep: usize) {
-        let mut ended: Vec<(u64, GoalId)> = self
-            .goals
-            .iter()
-            .filter(|(_, g)| is_terminal(g.status))
-            .map(|(id, g)| (g.ended, *id))
-            .collect();
-        ended.sort_unstable();
-        for (_, id) in ended.iter().take(ended.len().saturating_sub(keep)) {
+        let ended = self.ended_goals();
+        for id in ended.iter().take(ended.len().saturating_sub(keep)) {
             self.goals.remove(id);
         }
     }
