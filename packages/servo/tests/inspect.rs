@@ -444,26 +444,24 @@ fn a_missing_model_fails_the_start_clearly() {
     );
 }
 
-#[test]
-fn gbs_and_ngvs_refine_with_the_committed_model() {
-    let model = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../models/accuracy/accuracy.onnx"
+/// A servo with `model` (a file in models/accuracy) and `params` refines one berry with each
+/// method: the goal succeeds, the berry is read after at least one refinement, and the
+/// feedback went through PBVS and the method's phase.
+fn refines_with(model: &str, params: &[&str], methods: &[(u8, &str)]) {
+    let model = format!(
+        "{}/../../models/accuracy/{model}",
+        env!("CARGO_MANIFEST_DIR")
     );
     let mut world = World::new(vec![(4, [1.30, 0.02, 0.95])]);
     let _arm = Arm::start();
-    // v1 is planar: GBS in the plane.
-    let _servo = spawn_servo_with(&[
-        "-p",
-        &format!("model_path:={model}"),
-        "-p",
-        "gbs_distance_steps:=1",
-    ]);
+    let mut args = vec!["-p".to_string(), format!("model_path:={model}")];
+    for p in params {
+        args.extend(["-p".to_string(), p.to_string()]);
+    }
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let _servo = spawn_servo_with(&args);
     let mut client = ActionClient::<Inspect>::new(&mut world.node, "/inspect").unwrap();
-    for (method, phase) in [
-        (Inspect_Goal::METHOD_GBS, "gbs"),
-        (Inspect_Goal::METHOD_NGVS, "ngvs"),
-    ] {
+    for &(method, phase) in methods {
         let mut phases = Vec::new();
         let goal = Inspect_Goal {
             method,
@@ -488,6 +486,19 @@ fn gbs_and_ngvs_refine_with_the_committed_model() {
         assert!(phases.iter().any(|p| p == "pbvs"), "{phases:?}");
         assert!(phases.iter().any(|p| p == phase), "{phase}: {phases:?}");
     }
+}
+
+#[test]
+fn gbs_and_ngvs_refine_with_the_committed_model() {
+    // v1 is planar: GBS in the plane.
+    refines_with(
+        "accuracy.onnx",
+        &["gbs_distance_steps:=1"],
+        &[
+            (Inspect_Goal::METHOD_GBS, "gbs"),
+            (Inspect_Goal::METHOD_NGVS, "ngvs"),
+        ],
+    );
 }
 
 #[test]
@@ -555,39 +566,16 @@ fn gates_on_a_model_without_heads_fail_the_start_with_the_reason() {
 
 #[test]
 fn the_v2_model_refines_with_its_gates_and_in_3d() {
-    let model = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../models/accuracy/accuracy_v2.onnx"
+    refines_with(
+        "accuracy_v2.onnx",
+        &[
+            "ngvs_confidence:=1.0",
+            "gbs_confidence:=1.0",
+            "ngvs_selection:=confident",
+        ],
+        &[
+            (Inspect_Goal::METHOD_GBS, "gbs"),
+            (Inspect_Goal::METHOD_NGVS_3D, "ngvs"),
+        ],
     );
-    let mut world = World::new(vec![(4, [1.30, 0.02, 0.95])]);
-    let _arm = Arm::start();
-    let _servo = spawn_servo_with(&[
-        "-p",
-        &format!("model_path:={model}"),
-        "-p",
-        "ngvs_confidence:=1.0",
-        "-p",
-        "gbs_confidence:=1.0",
-        "-p",
-        "ngvs_selection:=confident",
-    ]);
-    let mut client = ActionClient::<Inspect>::new(&mut world.node, "/inspect").unwrap();
-    for (method, phase) in [
-        (Inspect_Goal::METHOD_GBS, "gbs"),
-        (Inspect_Goal::METHOD_NGVS_3D, "ngvs"),
-    ] {
-        let goal = Inspect_Goal {
-            method,
-            ..Default::default()
-        };
-        let (status, result) = run(&mut world, &mut client, goal, |_, _, _, _| true);
-        assert_eq!(status, GoalStatus::STATUS_SUCCEEDED, "{result:?}");
-        let b = &result.inspections[0];
-        assert_eq!(
-            b.outcome,
-            BerryInspection::OUTCOME_SUCCEEDED,
-            "{phase}: {b:?}"
-        );
-        assert!(b.refinement_iterations >= 1, "{phase}: {b:?}");
-    }
 }
