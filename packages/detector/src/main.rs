@@ -19,7 +19,7 @@ use interfaces::std_msgs::msg::Header;
 use interfaces::strawberry_interfaces::msg::StrawberryDetectionArray;
 use interfaces::tf2_msgs::msg::TFMessage;
 use interfaces::visualization_msgs::msg::MarkerArray;
-use node_runtime::image_transport::{CopyTopic, ImageStream};
+use node_runtime::image_transport::ImageStream;
 use node_runtime::{Node, NodeParams, QosClass};
 use serde::{Deserialize, Serialize};
 use vision::yolo::DecodeConfig;
@@ -321,18 +321,11 @@ fn run_node() -> anyhow::Result<()> {
         detector.input_size(),
         detector.names()
     );
-    let copies = |kind| params.compressed_fallback.then_some(kind);
-    let mut color_stream = ImageStream::new(
+    let (mut color_stream, mut depth_stream) = ImageStream::colour_and_depth(
         &mut node,
         &params.color_topic,
-        copies(CopyTopic::Compressed),
-        "colour",
-    )?;
-    let mut depth_stream = ImageStream::new(
-        &mut node,
         &params.depth_topic,
-        copies(CopyTopic::CompressedDepth),
-        "depth",
+        params.compressed_fallback,
     )?;
     let info_sub =
         node.subscription::<CameraInfo>(&params.camera_info_topic, QosClass::Reliable)?;

@@ -57,6 +57,22 @@ impl ImageStream {
         })
     }
 
+    /// A camera's colour and aligned depth streams, with their image_transport copies
+    /// (`/compressed`, `/compressedDepth`) when `copies` is set: what every node that pairs
+    /// colour with depth subscribes.
+    pub fn colour_and_depth<P: NodeParams>(
+        node: &mut Node<P>,
+        colour_topic: &str,
+        depth_topic: &str,
+        copies: bool,
+    ) -> Result<(ImageStream, ImageStream), RuntimeError> {
+        let copy = |kind| copies.then_some(kind);
+        Ok((
+            ImageStream::new(node, colour_topic, copy(CopyTopic::Compressed), "colour")?,
+            ImageStream::new(node, depth_topic, copy(CopyTopic::CompressedDepth), "depth")?,
+        ))
+    }
+
     /// The new frames, each capture once: the waiting raw frames, then the decoded copies of
     /// captures whose raw frame is lost. Messages and copies that do not decode are counted
     /// in `bad` and logged.

@@ -18,7 +18,7 @@ use interfaces::strawberry_interfaces::msg::{
 use interfaces::trajectory_msgs::msg::{JointTrajectory, JointTrajectoryPoint};
 use kinematics::Kinematics;
 use nalgebra::Vector3;
-use node_runtime::image_transport::{CopyTopic, ImageStream};
+use node_runtime::image_transport::ImageStream;
 use node_runtime::{
     ActionClient, ActionEvent, ActionServer, GoalId, GoalState, Node, QosClass, Subscription,
 };
@@ -150,22 +150,12 @@ impl Io {
         let regions = node.subscription("/strawberry/widest_regions", QosClass::Reliable)?;
         let detections = node.subscription("/strawberry/detections", QosClass::Reliable)?;
         let joints = node.subscription("/joint_states", QosClass::Reliable)?;
-        let copies = |kind| node.params().get().compressed_fallback.then_some(kind);
-        let (colour_copy, depth_copy) = (
-            copies(CopyTopic::Compressed),
-            copies(CopyTopic::CompressedDepth),
-        );
-        let image = ImageStream::new(
+        let copies = node.params().get().compressed_fallback;
+        let (image, depth) = ImageStream::colour_and_depth(
             &mut node,
             "/camera/camera/color/image_raw",
-            colour_copy,
-            "colour image",
-        )?;
-        let depth = ImageStream::new(
-            &mut node,
             "/camera/camera/aligned_depth_to_color/image_raw",
-            depth_copy,
-            "depth image",
+            copies,
         )?;
         let info = node.subscription("/camera/camera/color/camera_info", QosClass::Reliable)?;
         let reading = node.subscription("/spectrometer/reading", QosClass::Reliable)?;
