@@ -399,12 +399,8 @@ impl GridExport {
             // writes what one uninterrupted run would.
             let mut rng = StdRng::seed_from_u64(seed ^ 0x5EED_6D1D_0000_0001);
             let positions = scan_world(&mut sim, &self.grid, out, &mut rng)?;
-            let mut lines = String::new();
-            for p in &positions {
-                let _ = writeln!(lines, "{}", serde_json::to_string(p).expect("json"));
-            }
             let jsonl = self.world_dir().join(format!("{seed}.jsonl"));
-            write_atomically(&jsonl, lines.as_bytes()).map_err(io)?;
+            write_atomically(&jsonl, to_jsonl(&positions).as_bytes()).map_err(io)?;
             let berries = positions
                 .iter()
                 .map(|p| p.berry)
@@ -456,11 +452,7 @@ impl GridExport {
                 );
             }
         }
-        let mut lines = String::new();
-        for p in &all {
-            let _ = writeln!(lines, "{}", serde_json::to_string(p).expect("json"));
-        }
-        write_atomically(&out.join("positions.jsonl"), lines.as_bytes()).map_err(io)?;
+        write_atomically(&out.join("positions.jsonl"), to_jsonl(&all).as_bytes()).map_err(io)?;
         let mut rng = StdRng::seed_from_u64(self.seed);
         let pairs = pairs(&all, self.pairs, &mut rng);
         for (i, name) in ["train", "val", "test"].iter().enumerate() {
@@ -509,6 +501,15 @@ impl GridExport {
         .map_err(io)?;
         Ok((all.len(), pair_count))
     }
+}
+
+/// One JSON object per line.
+fn to_jsonl(positions: &[Position]) -> String {
+    let mut lines = String::new();
+    for p in positions {
+        let _ = writeln!(lines, "{}", serde_json::to_string(p).expect("json"));
+    }
+    lines
 }
 
 fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
