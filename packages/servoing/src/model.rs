@@ -66,27 +66,28 @@ impl Prediction {
         }
     }
 
-    /// The spread (std) of the heads' accuracies; 0 without heads.
-    pub fn uncertainty(&self) -> f64 {
-        self.heads
-            .map_or(0.0, |h| spread(h.accuracies().iter().copied()))
+    /// Each head's gain of this displacement over `other` (the same view's prediction for
+    /// another displacement); the mean gain alone for models without (matching) heads.
+    pub fn head_gains_over(&self, other: &Prediction) -> Vec<f64> {
+        match (self.heads, other.heads) {
+            (Some(a), Some(b)) if a.count == b.count => a
+                .accuracies()
+                .iter()
+                .zip(b.accuracies())
+                .map(|(x, y)| x - y)
+                .collect(),
+            _ => vec![self.accuracy - other.accuracy],
+        }
     }
 
-    /// The predicted gain of this displacement over `stay` (the same view's prediction for
-    /// another displacement) and the heads' spread of that gain: heads share their errors
-    /// on the image, so the spread of the difference is what says whether the gain is real.
+    /// The predicted gain of this displacement over `stay` and the heads' spread of that
+    /// gain: heads share their errors on the image, so the spread of the difference is what
+    /// says whether the gain is real (0 without heads).
     pub fn gain_over(&self, stay: &Prediction) -> (f64, f64) {
-        let gain = self.accuracy - stay.accuracy;
-        let sigma = match (self.heads, stay.heads) {
-            (Some(a), Some(b)) if a.count == b.count => spread(
-                a.accuracies()
-                    .iter()
-                    .zip(b.accuracies())
-                    .map(|(x, y)| x - y),
-            ),
-            _ => 0.0,
-        };
-        (gain, sigma)
+        (
+            self.accuracy - stay.accuracy,
+            spread(self.head_gains_over(stay)),
+        )
     }
 
     /// The linear gain of a step (metres: x, y, distance) by the mean gradient, and the

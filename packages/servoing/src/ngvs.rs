@@ -295,15 +295,7 @@ pub fn ngvs(
             }
             let origin = predictions[0];
             for (gains, p) in head_gains.iter_mut().zip(&predictions) {
-                let per_head: Vec<f64> = match (p.heads, origin.heads) {
-                    (Some(a), Some(b)) => a
-                        .accuracies()
-                        .iter()
-                        .zip(b.accuracies())
-                        .map(|(x, y)| x - y)
-                        .collect(),
-                    _ => vec![p.accuracy - origin.accuracy],
-                };
+                let per_head = p.head_gains_over(&origin);
                 if gains.is_empty() {
                     *gains = per_head;
                 } else {
