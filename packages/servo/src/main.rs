@@ -166,27 +166,23 @@ impl Params {
         }
     }
 
-    /// The uncertainty gates need an ensemble's heads; a model without them would leave the
-    /// gates silently open.
-    /// 3D GBS needs a model that knows the distance.
-    fn gbs_needs_distance(&self, distance_aware: bool) -> Result<(), String> {
-        if self.gbs_distance_steps > 1 && !distance_aware {
-            return Err(format!(
-                "it is planar (displacement [N, 2]) and gbs_distance_steps is {} (3D GBS); use a v2 model or set gbs_distance_steps to 1",
-                self.gbs_distance_steps
-            ));
-        }
-        Ok(())
-    }
-
-    fn gates_need_heads(&self, heads: usize) -> Result<(), String> {
+    /// Whether `model` can serve these parameters: the uncertainty gates need an ensemble's
+    /// heads (a model without them would leave the gates silently open), and 3D GBS (checked
+    /// when `for_gbs`) needs a model that knows the distance.
+    fn fits_model(&self, model: &OnnxAccuracyModel, for_gbs: bool) -> Result<(), String> {
         let gated = self.gbs_confidence > 0.0
             || self.ngvs_confidence > 0.0
-            || self.ngvs_selection == "confident";
-        if gated && heads == 0 {
+            || self.selection() == Ok(NgvsSelection::Confident);
+        if gated && model.heads() == 0 {
             return Err(format!(
                 "it has no uncertainty output (ensemble 'heads'), and the gates are set (gbs_confidence {}, ngvs_confidence {}, ngvs_selection {:?}); use a v2 model or set them to 0 / \"own\"",
                 self.gbs_confidence, self.ngvs_confidence, self.ngvs_selection
+            ));
+        }
+        if for_gbs && self.gbs_distance_steps > 1 && !model.distance_aware() {
+            return Err(format!(
+                "it is planar (displacement [N, 2]) and gbs_distance_steps is {} (3D GBS); use a v2 model or set gbs_distance_steps to 1",
+                self.gbs_distance_steps
             ));
         }
         Ok(())
@@ -366,14 +362,7 @@ fn run_goal(
     let mut result = Inspect_Result::default();
     if let (Some(m), true) = (model.as_ref(), goal.method != Inspect_Goal::METHOD_PBVS) {
         // A live parameter set may have turned a gate on since the model was loaded.
-        let fits = params.gates_need_heads(m.heads()).and_then(|()| {
-            if goal.method == Inspect_Goal::METHOD_GBS {
-                params.gbs_needs_distance(m.distance_aware())
-            } else {
-                Ok(())
-            }
-        });
-        if let Err(e) = fits {
+        if let Err(e) = params.fits_model(m, goal.method == Inspect_Goal::METHOD_GBS) {
             result.message = format!("accuracy model {}: {e}", params.model_path);
             return result;
         }
@@ -450,8 +439,7 @@ fn main() -> anyhow::Result<()> {
     };
     if let Some(m) = &model {
         params
-            .gates_need_heads(m.heads())
-            .and_then(|()| params.gbs_needs_distance(m.distance_aware()))
+            .fits_model(m, true)
             .map_err(|e| anyhow::anyhow!("accuracy model {}: {e}", params.model_path))?;
     }
     let kinematics =
