@@ -920,7 +920,7 @@ fn main() -> anyhow::Result<()> {
     // accuracy map, so it compares with the thesis's (0.61 NGVS, 0.24 GBS).
     let baseline: Vec<f64> = samples.iter().map(|s| s.baseline).collect();
     let gt: Vec<f64> = samples.iter().map(|s| s.gt).collect();
-    let methods: Vec<(String, Vec<f64>)> = vec![
+    let mut methods: Vec<(String, Vec<f64>)> = vec![
         (
             format!(
                 "GBS (±{:.1} cm{}, min gain {:.2}, conf. {:.1})",
@@ -949,7 +949,6 @@ fn main() -> anyhow::Result<()> {
             samples.iter().map(|s| s.ngvs_thesis).collect(),
         ),
     ];
-    let mut methods = methods;
     if samples.iter().all(|s| s.ngvs_3d.is_some()) && !samples.is_empty() {
         methods.push((
             "NGVS 3D (same, also along the view axis)".into(),
