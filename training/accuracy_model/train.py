@@ -190,6 +190,17 @@ def rmse(net, pairs, images, xy, acc, rng):
     return math.sqrt(se / max(n, 1))
 
 
+def save_with_metadata(model, path, meta):
+    """Write the ONNX `model` to `path` with `meta` (str -> str) as its metadata, which the Rust
+    side reads back (units, axes, data, test figures)."""
+    import onnx
+
+    for k, v in meta.items():
+        e = model.metadata_props.add()
+        e.key, e.value = k, v
+    onnx.save(model, path)
+
+
 def exporter_test_pairs(folders, positions):
     """The exporters' own Algorithm-2 test pairs (pairs_test.jsonl), as position indices."""
     by_image = {p["image"]: i for i, p in enumerate(positions)}
@@ -314,10 +325,7 @@ def main():
         "data": f"{len(positions)} grid positions, {sum(len(k) for k in keys)} berries, {n_worlds} worlds",
         "test_rmse": f"{metrics['test_rmse_near']:.4f}",
     }
-    for k, v in meta.items():
-        e = model.metadata_props.add()
-        e.key, e.value = k, v
-    onnx.save(model, path)
+    save_with_metadata(model, path, meta)
 
     sess = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
     with torch.no_grad():

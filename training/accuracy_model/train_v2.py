@@ -33,7 +33,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 from PIL import Image
 
-from train import DEPTH_CENTRE_M, DEPTH_HALF_RANGE_M, SIDE, depth_channel
+from train import DEPTH_CENTRE_M, DEPTH_HALF_RANGE_M, SIDE, depth_channel, save_with_metadata
 
 MASK64 = (1 << 64) - 1
 D_SCALE = 2.0
@@ -374,10 +374,7 @@ def main():
         "test_rmse": f"{test['rmse_near']:.4f}",
         "test_spearman_fine_median": f"{test['spearman_fine_median']:.3f}",
     }
-    for k, v in meta.items():
-        e = model.metadata_props.add()
-        e.key, e.value = k, v
-    onnx.save(model, path)
+    save_with_metadata(model, path, meta)
     sess = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
     with torch.no_grad():
         dd = torch.from_numpy(rng2.uniform(-2, 2, (7, 3)).astype(np.float32))
