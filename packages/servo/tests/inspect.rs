@@ -429,15 +429,22 @@ fn cancel_mid_motion_stops_the_arm() {
     }
 }
 
-#[test]
-fn a_missing_model_fails_the_start_clearly() {
+/// Runs the servo with these ROS arguments, asserts that it failed to start, and returns
+/// what it wrote to stderr.
+fn failed_start(ros_args: &[&str]) -> String {
     let output = Command::new(env!("CARGO_BIN_EXE_servo"))
-        .args(["--ros-args", "-p", "model_path:=/nonexistent/accuracy.onnx"])
+        .arg("--ros-args")
+        .args(ros_args)
         .env("ROS_DOMAIN_ID", domain())
         .output()
         .expect("servo runs");
     assert!(!output.status.success());
-    let stderr = String::from_utf8_lossy(&output.stderr);
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+#[test]
+fn a_missing_model_fails_the_start_clearly() {
+    let stderr = failed_start(&["-p", "model_path:=/nonexistent/accuracy.onnx"]);
     assert!(
         stderr.contains("loading the accuracy model /nonexistent/accuracy.onnx"),
         "{stderr}"
@@ -533,31 +540,18 @@ fn gates_on_a_model_without_heads_fail_the_start_with_the_reason() {
         env!("CARGO_MANIFEST_DIR"),
         "/../../models/accuracy/accuracy.onnx"
     );
-    let output = Command::new(env!("CARGO_BIN_EXE_servo"))
-        .args([
-            "--ros-args",
-            "-p",
-            &format!("model_path:={model}"),
-            "-p",
-            "ngvs_confidence:=1.0",
-        ])
-        .env("ROS_DOMAIN_ID", domain())
-        .output()
-        .expect("servo runs");
-    assert!(!output.status.success());
-    let stderr = String::from_utf8_lossy(&output.stderr);
+    let stderr = failed_start(&[
+        "-p",
+        &format!("model_path:={model}"),
+        "-p",
+        "ngvs_confidence:=1.0",
+    ]);
     assert!(
         stderr.contains("no uncertainty output") && stderr.contains("ngvs_confidence 1"),
         "{stderr}"
     );
     // 3D GBS (the default) on a planar model: refused at the start too.
-    let output = Command::new(env!("CARGO_BIN_EXE_servo"))
-        .args(["--ros-args", "-p", &format!("model_path:={model}")])
-        .env("ROS_DOMAIN_ID", domain())
-        .output()
-        .expect("servo runs");
-    assert!(!output.status.success());
-    let stderr = String::from_utf8_lossy(&output.stderr);
+    let stderr = failed_start(&["-p", &format!("model_path:={model}")]);
     assert!(
         stderr.contains("planar") && stderr.contains("gbs_distance_steps"),
         "{stderr}"
