@@ -33,7 +33,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 from PIL import Image
 
-from train import DEPTH_CENTRE_M, DEPTH_HALF_RANGE_M, SIDE, depth_channel, save_with_metadata
+from train import DEPTH_CENTRE_M, DEPTH_HALF_RANGE_M, SIDE, Export, depth_channel, save_with_metadata
 
 MASK64 = (1 << 64) - 1
 D_SCALE = 2.0
@@ -115,15 +115,6 @@ class AccuracyNetV2(nn.Module):
         heads = torch.stack(accs, -1)  # [N, H]
         head_gradients = torch.stack(grads, 1)  # [N, H, dims]
         return heads.mean(-1), head_gradients.mean(1), heads, head_gradients
-
-
-class Export(nn.Module):
-    def __init__(self, net):
-        super().__init__()
-        self.net = net
-
-    def forward(self, image, displacement):
-        return self.net.forward_with_gradient(image, displacement)
 
 
 def load(folder, channels):
