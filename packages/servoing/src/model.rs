@@ -116,13 +116,19 @@ pub trait AccuracyModel {
     /// One prediction per displacement `[x, y, z]` (optical axes: z + = toward the berry).
     /// A planar model answers only displacements in the plane.
     fn predict_3d(&mut self, view: &View, displacements: &[[f64; 3]]) -> Result<Vec<Prediction>> {
-        if let Some(d) = displacements.iter().find(|d| d[2] != 0.0) {
-            return Err(ServoError::Model(format!(
-                "displacement {d:?} moves along the view axis and this model is planar (2 displacement inputs)"
-            )));
-        }
+        refuse_distance(displacements, "this model")?;
         let planar: Vec<[f64; 2]> = displacements.iter().map(|d| [d[0], d[1]]).collect();
         self.predict(view, &planar)
+    }
+}
+
+/// A planar model's refusal of the first displacement along the view axis.
+fn refuse_distance(displacements: &[[f64; 3]], model: &str) -> Result<()> {
+    match displacements.iter().find(|d| d[2] != 0.0) {
+        Some(d) => Err(ServoError::Model(format!(
+            "displacement {d:?} moves along the view axis and {model} is planar (displacement [N, 2])"
+        ))),
+        None => Ok(()),
     }
 }
 
@@ -271,13 +277,8 @@ impl AccuracyModel for OnnxAccuracyModel {
     }
 
     fn predict_3d(&mut self, view: &View, displacements: &[[f64; 3]]) -> Result<Vec<Prediction>> {
-        if self.dims == 2
-            && let Some(d) = displacements.iter().find(|d| d[2] != 0.0)
-        {
-            return Err(ServoError::Model(format!(
-                "displacement {d:?} moves along the view axis and {} is planar (displacement [N, 2])",
-                self.model.path().display()
-            )));
+        if self.dims == 2 {
+            refuse_distance(displacements, &self.model.path().display().to_string())?;
         }
         self.run(view, displacements)
     }
