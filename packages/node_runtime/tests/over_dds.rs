@@ -330,3 +330,54 @@ fn ended_goals_expire_oldest_first() {
     server.expire(2);
     assert_eq!(server.ended_goals(), order[3..].to_vec());
 }
+
+/// A reply larger than one datagram goes as DATA_FRAGs with the request's identity in inline
+/// QoS: a row's result (24 berries ≈ 2.5 KB, 200 ≈ 20 KB) must reach the client (rustdds 0.15.1
+/// wrote those fragments a byte long; third_party/rustdds/PATCHES.md).
+#[test]
+fn large_results_reach_the_client() {
+    use interfaces::strawberry_interfaces::action::{
+        InspectRow, InspectRow_Goal, InspectRow_Result,
+    };
+    use interfaces::strawberry_interfaces::msg::MappedBerry;
+    use node_runtime::{ActionClient, ActionEvent};
+    // SAFETY: set before any thread of this test process reads the environment.
+    unsafe { std::env::set_var("ROS_DOMAIN_ID", domain()) };
+    let mut server_node =
+        Node::<node_runtime::NoParams>::from_args("big_server", Vec::<String>::new()).unwrap();
+    let mut server = server_node.action_server::<InspectRow>("/big").unwrap();
+    let mut client_node =
+        Node::<node_runtime::NoParams>::from_args("big_client", Vec::<String>::new()).unwrap();
+    let mut client = ActionClient::<InspectRow>::new(&mut client_node, "/big").unwrap();
+    for berries in [2usize, 24, 200] {
+        let id = client.send_goal(InspectRow_Goal::default()).unwrap();
+        let deadline = Instant::now() + Duration::from_secs(30);
+        let mut done = false;
+        while Instant::now() < deadline {
+            for event in server.poll(server_node.now()) {
+                if let ActionEvent::Goal { id: goal, .. } = event {
+                    server.accept(&goal, server_node.now()).unwrap();
+                    let result = InspectRow_Result {
+                        berries: (0..berries)
+                            .map(|i| MappedBerry {
+                                id: i as u32,
+                                reason: "not reached from any stop so far".into(),
+                                ..Default::default()
+                            })
+                            .collect(),
+                        ..Default::default()
+                    };
+                    server.succeed(&goal, result).unwrap();
+                }
+            }
+            client.poll().unwrap();
+            if let Some((_, result)) = client.result(&id) {
+                assert_eq!(result.berries.len(), berries);
+                done = true;
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert!(done, "{berries}-berry result not received");
+    }
+}
