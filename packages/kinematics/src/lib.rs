@@ -589,19 +589,13 @@ impl Kinematics {
             .ok_or_else(|| Error::InvalidGoal("zero view direction".into()))?;
         self.check_reach(tip, position, &view)?;
         let seeds = self.seeds(position, &view, seed);
-        let mut best = (f64::INFINITY, f64::INFINITY);
-        for s in &seeds {
-            let (q, pe, ae) = self.descend(tip, position, &view, *s, true);
-            if pe <= self.config.position_tolerance && ae <= self.config.angle_tolerance {
-                return Ok(q);
-            }
-            if pe + ae * self.config.angle_weight < best.0 + best.1 * self.config.angle_weight {
-                best = (pe, ae);
-            }
-        }
+        let best = match self.descend_within_limits(tip, position, &view, &seeds, false) {
+            Ok(q) => return Ok(q),
+            Err(best) => best,
+        };
         // Within limits nothing fits: does the pose exist for the links alone?
         for s in &seeds {
-            let (q, pe, ae) = self.descend(tip, position, &view, *s, false);
+            let (q, pe, ae) = self.descend(tip, position, &view, *s, false, false);
             if pe <= self.config.position_tolerance && ae <= self.config.angle_tolerance {
                 for i in 0..5 {
                     if wrap_into(q[i], self.lower[i], self.upper[i]).is_none() {
@@ -628,6 +622,52 @@ impl Kinematics {
             position_error: best.0,
             angle_error_deg: best.1.to_degrees(),
         })
+    }
+
+    /// The first of `seeds` whose descent within the joint limits fits the pose, or the
+    /// smallest (position, angle) error reached.
+    fn descend_within_limits(
+        &self,
+        tip: Tip,
+        position: &Vector3<f64>,
+        view: &Vector3<f64>,
+        seeds: &[ArmJoints],
+        give_up_when_stalled: bool,
+    ) -> std::result::Result<ArmJoints, (f64, f64)> {
+        let mut best = (f64::INFINITY, f64::INFINITY);
+        for s in seeds {
+            let (q, pe, ae) = self.descend(tip, position, view, *s, true, give_up_when_stalled);
+            if pe <= self.config.position_tolerance && ae <= self.config.angle_tolerance {
+                return Ok(q);
+            }
+            if pe + ae * self.config.angle_weight < best.0 + best.1 * self.config.angle_weight {
+                best = (pe, ae);
+            }
+        }
+        Err(best)
+    }
+
+    /// Whether the arm faces `target` from `rho` ([`Self::facing`]'s joints, or None), without
+    /// working out why not: reach maps ask this thousands of times, and telling a joint limit
+    /// from no convergence costs a second descent from every seed.
+    pub fn try_facing(
+        &self,
+        target: &Vector3<f64>,
+        rho: f64,
+        seed: Option<&ArmJoints>,
+    ) -> Option<ArmJoints> {
+        if !target.iter().all(|v| v.is_finite()) || !rho.is_finite() || rho < 0.0 {
+            return None;
+        }
+        let view = self.horizontal_approach(target).ok()?;
+        let camera = target + Vector3::z() * self.projector_below_camera - view * rho;
+        let view = view.try_normalize(1e-9)?;
+        self.check_reach(Tip::Camera, &camera, &view).ok()?;
+        let seeds = self.seeds(&camera, &view, seed);
+        // `facing` also accepts, rarely, a pose that only an unbounded descent wrapped by a
+        // full turn of a joint finds: this answer is the conservative one.
+        self.descend_within_limits(Tip::Camera, &camera, &view, &seeds, true)
+            .ok()
     }
 
     /// Refuse at once what the links cannot reach: the wrist-pitch point lies on a circle
@@ -738,12 +778,15 @@ impl Kinematics {
         view: &Vector3<f64>,
         mut q: ArmJoints,
         bounded: bool,
+        give_up_when_stalled: bool,
     ) -> (ArmJoints, f64, f64) {
         let c = &self.config;
         if bounded {
             q = self.clamped(&q);
         }
         let mut errors = (f64::INFINITY, f64::INFINITY);
+        // (best weighted error, iterations since it last fell by 1 %)
+        let mut stall = (f64::INFINITY, 0usize);
         for _ in 0..c.max_iterations {
             let (pose, j) = self.pose_and_jacobian(&q, tip);
             let z = pose.rotation * Vector3::z();
@@ -752,6 +795,19 @@ impl Kinematics {
             errors = (dp.norm(), z.angle(view));
             if errors.0 < c.position_tolerance * 0.1 && errors.1 < c.angle_tolerance * 0.1 {
                 break;
+            }
+            if give_up_when_stalled {
+                // Pinned against a joint limit the descent creeps or stands still for all
+                // its iterations: where it has not improved by 1 % in 20, stop.
+                let weighted = errors.0 + errors.1 * c.angle_weight;
+                if weighted < stall.0 * 0.99 {
+                    stall = (weighted, 0);
+                } else {
+                    stall.1 += 1;
+                    if stall.1 >= 20 {
+                        break;
+                    }
+                }
             }
             let e = SVector::<f64, 6>::new(
                 dp.x,

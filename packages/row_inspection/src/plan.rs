@@ -177,10 +177,20 @@ impl<'k> Reach<'k> {
         let mut sets = Vec::new();
         for &d in &depths {
             for &z in &heights {
+                // Neighbouring offsets have neighbouring solutions: starting from the last
+                // one converges at once where a cold start tries a dozen seeds.
+                let mut last = None;
                 sets.push(
                     offsets
                         .iter()
-                        .map(|&y| self.facing([standoff + d, y, z], rho).is_some())
+                        .map(|&y| {
+                            let point = self.to_base_link([standoff + d, y, z]);
+                            let q = self.kinematics.try_facing(&point, rho, last.as_ref());
+                            if q.is_some() {
+                                last = q;
+                            }
+                            q.is_some()
+                        })
                         .collect(),
                 );
             }
@@ -207,11 +217,32 @@ impl<'k> Reach<'k> {
         range: [f64; 2],
         rho: f64,
     ) -> Result<(ReachSets, f64), RowError> {
-        let mut best: Option<(ReachSets, f64)> = None;
         let n = ((range[1] - range[0]) / 0.02).round().max(0.0) as usize;
-        for k in 0..=n {
-            let standoff = range[0] + 0.02 * k as f64;
-            let sets = self.sets(band, standoff, rho)?;
+        let standoffs: Vec<f64> = (0..=n).map(|k| range[0] + 0.02 * k as f64).collect();
+        // Each standoff is thousands of IK problems of its own: one thread per core.
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let chunk = standoffs.len().div_ceil(threads).max(1);
+        let all: Vec<ReachSets> = std::thread::scope(|scope| {
+            let workers: Vec<_> = standoffs
+                .chunks(chunk)
+                .map(|part| {
+                    scope.spawn(move || {
+                        part.iter()
+                            .map(|&standoff| self.sets(band, standoff, rho))
+                            .collect::<Result<Vec<_>, _>>()
+                    })
+                })
+                .collect();
+            workers
+                .into_iter()
+                .map(|w| w.join().expect("a reach worker panicked"))
+                .collect::<Result<Vec<Vec<_>>, _>>()
+        })?
+        .into_iter()
+        .flatten()
+        .collect();
+        let mut best: Option<(ReachSets, f64)> = None;
+        for sets in all {
             if let Some(spacing) = sets.spacing()
                 && best.as_ref().is_none_or(|b| spacing > b.1 + 1e-9)
             {
@@ -587,6 +618,31 @@ mod tests {
         let t = overview_targets(&window, &band, 1.2, 0.34, (0.94, 0.73));
         assert!(t.len() >= 2);
         assert!(t.iter().all(|p| window.contains(p[1])));
+    }
+
+    /// The reach map's quick answer (warm starts, a stalled descent given up) is the exact
+    /// IK's answer, offset by offset.
+    #[test]
+    fn the_quick_reach_map_agrees_with_the_exact_ik() {
+        let kinematics = Kinematics::load_default().unwrap();
+        let reach = Reach::new(&kinematics).unwrap();
+        for (standoff, z) in [(1.16, 1.1), (1.16, 1.32), (1.3, 1.2)] {
+            let band = FruitBand {
+                depth_min: 0.04,
+                depth_max: 0.04,
+                low: z,
+                high: z,
+            };
+            let sets = reach.sets(&band, standoff, 0.28).unwrap();
+            let exact: Vec<bool> = sets
+                .offsets
+                .iter()
+                .map(|&y| reach.facing([standoff + 0.04, y, z], 0.28).is_some())
+                .collect();
+            assert_eq!(sets.sets[0], exact, "standoff {standoff}, height {z}");
+            let faced = exact.iter().filter(|&&b| b).count();
+            assert!(faced > 0 && faced < exact.len());
+        }
     }
 
     #[test]
