@@ -177,13 +177,16 @@ fn main() -> anyhow::Result<()> {
     let mut next_state = 0.0;
     let mut params_version = node.params().version();
     let mut bad_commands = 0u64;
+    let mut errors = node_runtime::TransientErrors::default();
     let mut backend_faults = 0u64;
     while node.ok() {
         let stamp = node.now();
         let now = secs(&stamp);
         loop {
             match commands.take() {
-                Ok(Some((trajectory, _))) => server.command(trajectory, now)?,
+                Ok(Some((trajectory, _))) => {
+                    errors.check("arm controller", server.command(trajectory, now));
+                }
                 Ok(None) => break,
                 Err(e) => {
                     bad_commands += 1;
@@ -191,7 +194,7 @@ fn main() -> anyhow::Result<()> {
                 }
             }
         }
-        server.poll(now, stamp.clone())?;
+        errors.check("arm controller", server.poll(now, stamp.clone()));
         let setpoint = server.setpoint(now);
         if let Err(e) = arm.command(&setpoint.positions, &setpoint.velocities, now) {
             backend_faults += 1;
@@ -199,7 +202,10 @@ fn main() -> anyhow::Result<()> {
         }
         match arm.read(now) {
             Ok(state) => {
-                server.update(now, &state.positions, &state.velocities)?;
+                errors.check(
+                    "arm controller",
+                    server.update(now, &state.positions, &state.velocities),
+                );
                 if now >= next_state {
                     next_state = now + 1.0 / params.joint_state_rate_hz;
                     let _ = joint_states.publish(messages::joint_state(

@@ -6,7 +6,8 @@
 //! - `ROS_DOMAIN_ID`, `use_sim_time` with a `rosgraph_msgs/msg/Clock` subscription ([`clock`]);
 //! - `/rosout` plus `tracing` to stderr ([`logging`]);
 //! - the QoS table ([`qos`]); services and actions that answer rmw_cyclonedds and
-//!   rmw_fastrtps clients alike ([`service`], [`action`]); clean SIGINT / SIGTERM shutdown.
+//!   rmw_fastrtps clients alike ([`service`], [`action`]); clean SIGINT / SIGTERM shutdown;
+//! - errors in a running loop counted and logged, never fatal ([`transient`]).
 
 pub mod action;
 pub mod action_client;
@@ -20,6 +21,7 @@ pub mod params;
 pub mod qos;
 pub mod raw;
 pub mod service;
+pub mod transient;
 
 pub use action::{ActionEvent, ActionServer, GoalId};
 pub use action_client::{ActionClient, CancelError, ClientTiming, GoalState};
@@ -30,6 +32,7 @@ pub use params::{NodeParams, Parameters};
 pub use qos::QosClass;
 pub use ros2_client::{Publisher, Subscription};
 pub use service::{DualServer, RequestId, ServiceServer};
+pub use transient::TransientErrors;
 
 /// Parameters for a node that has none of its own.
 #[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]

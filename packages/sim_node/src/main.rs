@@ -433,6 +433,7 @@ fn main() -> anyhow::Result<()> {
     let mut schedule = Schedule::start(sim.time());
     let mut params_version = node.params().version();
     let mut load = Load::new(sim.time());
+    let mut errors = node_runtime::TransientErrors::default();
     while node.ok() {
         let now = sim.time();
         let stamp = messages::stamp(now);
@@ -455,7 +456,10 @@ fn main() -> anyhow::Result<()> {
                     sim = new_sim;
                     sim.set_arm_positions(&arm);
                     base.reset(&mut sim);
-                    follow.hold(&arm, "the world was regenerated")?;
+                    errors.check(
+                        "arm controller",
+                        follow.hold(&arm, "the world was regenerated"),
+                    );
                     tracing::info!(
                         "regenerated world seed {}: {} berries",
                         request.seed,
@@ -474,7 +478,10 @@ fn main() -> anyhow::Result<()> {
                     ..Default::default()
                 },
             };
-            regenerate.reply(&id, &response)?;
+            errors.check(
+                "/sim/regenerate_world reply",
+                regenerate.reply(&id, &response),
+            );
             // The new world's clock starts at zero: so do the sensor schedules.
             schedule = Schedule::start(sim.time());
         }
@@ -504,17 +511,22 @@ fn main() -> anyhow::Result<()> {
                     },
                 }
             };
-            follow.hold(&sim.arm_positions(), "the simulation was reset")?;
-            reset.reply(&id, &response)?;
+            errors.check(
+                "arm controller",
+                follow.hold(&sim.arm_positions(), "the simulation was reset"),
+            );
+            errors.check("/sim/reset reply", reset.reply(&id, &response));
         }
         loop {
             match commands.take() {
-                Ok(Some((trajectory, _))) => follow.command(trajectory, now)?,
+                Ok(Some((trajectory, _))) => {
+                    errors.check("arm controller", follow.command(trajectory, now));
+                }
                 Ok(None) => break,
                 Err(e) => tracing::warn!("undecodable trajectory command: {e:?}"),
             }
         }
-        follow.poll(now, stamp.clone())?;
+        errors.check("arm controller", follow.poll(now, stamp.clone()));
 
         // Physics: one control tick.
         let setpoint = follow.setpoint(now);
@@ -598,7 +610,10 @@ fn main() -> anyhow::Result<()> {
                 || latest.goal_tolerance != params.goal_tolerance
                 || latest.goal_time != params.goal_time
             {
-                follow.set_controller(self::controller(&sim, &latest)?);
+                match self::controller(&sim, &latest) {
+                    Ok(controller) => follow.set_controller(controller),
+                    Err(e) => tracing::warn!("trajectory tolerances not applied: {e:#}"),
+                }
             }
             follow.set_command_timeout(latest.command_timeout);
             if latest.rate_factor != params.rate_factor {
