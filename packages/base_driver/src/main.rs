@@ -9,16 +9,13 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use base_driver::{Aisle, NavConfig, NavEnd, Navigation};
-use interfaces::geometry_msgs::msg::{
-    Point, Pose, PoseStamped, Quaternion, Twist, TwistStamped, Vector3,
-};
+use interfaces::geometry_msgs::msg::{PoseStamped, Twist, TwistStamped, Vector3};
 use interfaces::nav_msgs::msg::Odometry;
 use interfaces::nav2_msgs::action::{
     NavigateToPose, NavigateToPose_Feedback, NavigateToPose_Result,
 };
 use interfaces::std_msgs::msg::Header;
 use mobile_base::{BaseLimits, Pose2, Twist2};
-use nalgebra::{Quaternion as Q, UnitQuaternion};
 use node_runtime::clock::{from_nanos, to_nanos};
 use node_runtime::{ActionEvent, ActionServer, GoalId, Node, NodeParams, Publisher, QosClass};
 use serde::{Deserialize, Serialize};
@@ -159,36 +156,16 @@ impl CmdVel {
 }
 
 fn pose2(o: &Odometry) -> Pose2 {
-    let p = &o.pose.pose;
-    let q = UnitQuaternion::from_quaternion(Q::new(
-        p.orientation.w,
-        p.orientation.x,
-        p.orientation.y,
-        p.orientation.z,
-    ));
-    Pose2::new(p.position.x, p.position.y, q.euler_angles().2)
+    Pose2::from_isometry(&transforms::pose_isometry(&o.pose.pose))
 }
 
 fn pose_stamped(at: &Pose2, stamp: &interfaces::builtin_interfaces::msg::Time) -> PoseStamped {
-    let q = UnitQuaternion::from_euler_angles(0.0, 0.0, at.yaw);
     PoseStamped {
         header: Header {
             stamp: stamp.clone(),
             frame_id: "odom".into(),
         },
-        pose: Pose {
-            position: Point {
-                x: at.x,
-                y: at.y,
-                z: 0.0,
-            },
-            orientation: Quaternion {
-                x: q.i,
-                y: q.j,
-                z: q.k,
-                w: q.w,
-            },
-        },
+        pose: transforms::pose_msg(&at.to_isometry()),
     }
 }
 

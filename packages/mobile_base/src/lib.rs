@@ -4,6 +4,7 @@
 //! [`BaseDriver::pose`], the sim node publishes [`BaseDriver::odometry`] on `/odom`, row_eval
 //! drives it offline with the same limits.
 
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -19,6 +20,20 @@ pub struct Pose2 {
 impl Pose2 {
     pub fn new(x: f64, y: f64, yaw: f64) -> Self {
         Pose2 { x, y, yaw }
+    }
+
+    /// The pose in 3D: on the floor (z = 0), turned by yaw about z.
+    pub fn to_isometry(&self) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(self.x, self.y, 0.0),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, self.yaw),
+        )
+    }
+
+    /// A 3D pose's projection on the floor: its x, y and its heading (yaw about z).
+    pub fn from_isometry(pose: &Isometry3<f64>) -> Pose2 {
+        let t = pose.translation.vector;
+        Pose2::new(t.x, t.y, pose.rotation.euler_angles().2)
     }
 
     /// This pose moved by `(forward, left, turn)` in its own frame.

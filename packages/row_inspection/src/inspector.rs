@@ -3,7 +3,7 @@
 //! stops for berries left out of reach when another stop reaches them. The `row_inspector`
 //! node runs it over ROS 2 actions, `row_eval` over the simulator library.
 
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
+use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
 use crate::Pose2;
@@ -129,13 +129,6 @@ pub struct RowOutcome {
     pub overviews_unreachable: usize,
 }
 
-pub fn pose3(p: &Pose2) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::new(p.x, p.y, 0.0),
-        UnitQuaternion::from_euler_angles(0.0, 0.0, p.yaw),
-    )
-}
-
 struct Run<'a> {
     robot: &'a mut dyn RowRobot,
     reach: &'a Reach<'a>,
@@ -154,12 +147,12 @@ struct Run<'a> {
 
 impl Run<'_> {
     fn to_odom(&self, p: [f64; 3]) -> [f64; 3] {
-        let q = pose3(&self.robot.base_pose()) * Point3::from(p);
+        let q = self.robot.base_pose().to_isometry() * Point3::from(p);
         [q.x, q.y, q.z]
     }
 
     fn to_base(&self, p: [f64; 3]) -> [f64; 3] {
-        let q = pose3(&self.robot.base_pose()).inverse() * Point3::from(p);
+        let q = self.robot.base_pose().to_isometry().inverse() * Point3::from(p);
         [q.x, q.y, q.z]
     }
 
@@ -398,7 +391,7 @@ pub fn inspect_row(
             .filter(|b| matches!(b.state, BerryState::OutOfReach(_) | BerryState::Deferred(_)))
             .flat_map(|b| {
                 plan.stops.iter().filter(move |s| {
-                    let p = pose3(&s.pose).inverse() * Point3::from(b.position);
+                    let p = s.pose.to_isometry().inverse() * Point3::from(b.position);
                     !b.attempts.contains(&s.index)
                         && reach.facing([p.x, p.y, p.z], config.rho).is_some()
                 })
@@ -449,7 +442,7 @@ mod tests {
 
     impl FakeRobot {
         fn to_base(&self, p: [f64; 3]) -> [f64; 3] {
-            let q = pose3(&self.pose).inverse() * Point3::from(p);
+            let q = self.pose.to_isometry().inverse() * Point3::from(p);
             [q.x, q.y, q.z]
         }
     }

@@ -13,7 +13,7 @@ pub mod report;
 
 pub use inspector::{
     Detected, Event, InspectFailure, InspectorConfig, Reading, RowJob, RowOutcome, RowRobot,
-    inspect_row, pose3,
+    inspect_row,
 };
 pub use map::{BerryMap, BerryState, InspectionRecord, MappedBerry, Sighting};
 pub use mobile_base::Pose2;

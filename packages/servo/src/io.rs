@@ -5,8 +5,8 @@ use std::cell::RefCell;
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
-use interfaces::control_msgs::action::{FollowJointTrajectory, FollowJointTrajectory_Goal};
-use interfaces::geometry_msgs::msg::{Point, Pose, PoseStamped, Quaternion};
+use interfaces::control_msgs::action::FollowJointTrajectory;
+use interfaces::geometry_msgs::msg::PoseStamped;
 use interfaces::sensor_msgs::msg::{CameraInfo, Image, JointState};
 use interfaces::std_msgs::msg::Header;
 use interfaces::strawberry_interfaces::action::{
@@ -15,7 +15,6 @@ use interfaces::strawberry_interfaces::action::{
 use interfaces::strawberry_interfaces::msg::{
     SpectrometerReading, StrawberryDetectionArray, WidestRegionArray,
 };
-use interfaces::trajectory_msgs::msg::{JointTrajectory, JointTrajectoryPoint};
 use kinematics::Kinematics;
 use nalgebra::Vector3;
 use node_runtime::image_transport::ImageStream;
@@ -362,24 +361,9 @@ impl Io {
                 ..Default::default()
             };
         };
-        let pose = self.kin.camera_pose(&q);
-        let t = pose.translation.vector;
-        let r = pose.rotation.quaternion();
         PoseStamped {
             header,
-            pose: Pose {
-                position: Point {
-                    x: t.x,
-                    y: t.y,
-                    z: t.z,
-                },
-                orientation: Quaternion {
-                    x: r.i,
-                    y: r.j,
-                    z: r.k,
-                    w: r.w,
-                },
-            },
+            pose: transforms::pose_msg(&self.kin.camera_pose(&q)),
         }
     }
 
@@ -561,23 +545,15 @@ impl Io {
         let q0 = self
             .q
             .ok_or_else(|| ServoError::Robot("no /joint_states from the arm".into()))?;
-        let joints = self.kin.description().arm_joints();
-        let duration = (0..5)
-            .map(|i| (q[i] - q0[i]).abs() / (joints[i].velocity * self.timing.speed_fraction))
-            .fold(0.3, f64::max);
-        let goal = FollowJointTrajectory_Goal {
-            trajectory: JointTrajectory {
-                joint_names: ARM_JOINTS.iter().map(|s| (*s).to_owned()).collect(),
-                points: vec![JointTrajectoryPoint {
-                    positions: q.to_vec(),
-                    velocities: vec![0.0; 5],
-                    time_from_start: trajectory::secs_to_duration(duration),
-                    ..Default::default()
-                }],
-                ..Default::default()
-            },
-            ..Default::default()
-        };
+        let limits: Vec<f64> = self
+            .kin
+            .description()
+            .arm_joints()
+            .iter()
+            .map(|j| j.velocity)
+            .collect();
+        let duration = trajectory::move_duration(&q0, q, &limits, self.timing.speed_fraction);
+        let goal = trajectory::point_to_point_goal(&ARM_JOINTS, q, duration);
         let id = self
             .arm
             .send_goal(goal)

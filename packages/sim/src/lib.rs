@@ -161,11 +161,7 @@ impl Sim {
     /// Move the base (kinematically) to `pose`, given in the frame of its start pose
     /// (`RobotPlacement::base`, where `odom` is): x forward, y left, yaw about z.
     pub fn set_base_pose(&mut self, pose: mobile_base::Pose2) {
-        let world = self.placement.base
-            * Isometry3::from_parts(
-                Translation3::new(pose.x, pose.y, 0.0),
-                UnitQuaternion::from_euler_angles(0.0, 0.0, pose.yaw),
-            );
+        let world = self.placement.base * pose.to_isometry();
         let t = world.translation.vector;
         let q = world.rotation.quaternion();
         self.data.mocap_pos_mut()[self.base_mocap] = [t.x, t.y, t.z];

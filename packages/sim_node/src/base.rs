@@ -4,12 +4,12 @@
 
 use interfaces::builtin_interfaces::msg::Time;
 use interfaces::geometry_msgs::msg::{
-    Point, Pose, PoseWithCovariance, Quaternion, Twist, TwistStamped, TwistWithCovariance, Vector3,
+    PoseWithCovariance, Twist, TwistStamped, TwistWithCovariance, Vector3,
 };
 use interfaces::nav_msgs::msg::Odometry;
 use interfaces::std_msgs::msg::Header;
 use mobile_base::{BaseDriver, BaseLimits, OdometryNoise, Pose2, Twist2};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use nalgebra::Isometry3;
 use node_runtime::{Node, NodeParams, QosClass, Subscription};
 use sim::Sim;
 
@@ -99,18 +99,11 @@ impl Base {
     /// Odometry's pose of base_footprint in `odom` (the sim's world frame, where the base
     /// starts at its placement).
     pub fn odom_pose(&self, sim: &Sim) -> Isometry3<f64> {
-        let o = self.driver.odometry();
-        sim.placement.base
-            * Isometry3::from_parts(
-                Translation3::new(o.x, o.y, 0.0),
-                UnitQuaternion::from_euler_angles(0.0, 0.0, o.yaw),
-            )
+        sim.placement.base * self.driver.odometry().to_isometry()
     }
 
     pub fn odometry(&self, sim: &Sim, stamp: &Time) -> Odometry {
-        let pose = self.odom_pose(sim);
-        let t = pose.translation.vector;
-        let q = pose.rotation.quaternion();
+        let pose = transforms::pose_msg(&self.odom_pose(sim));
         let v = self.driver.velocity();
         // Wheel odometry's uncertainty grows with distance; report a small fixed diagonal.
         let mut pose_cov = [0.0; 36];
@@ -126,19 +119,7 @@ impl Base {
             },
             child_frame_id: "base_footprint".into(),
             pose: PoseWithCovariance {
-                pose: Pose {
-                    position: Point {
-                        x: t.x,
-                        y: t.y,
-                        z: t.z,
-                    },
-                    orientation: Quaternion {
-                        x: q.i,
-                        y: q.j,
-                        z: q.k,
-                        w: q.w,
-                    },
-                },
+                pose,
                 covariance: pose_cov,
             },
             twist: TwistWithCovariance {

@@ -70,9 +70,9 @@ pub struct SimRobot<'p> {
     pub clock: MotionClock,
 }
 
-/// Sim time of the servo node's motions, by its own rules (servo/src/io.rs `move_to`): a move
-/// lasts the slowest joint's travel at `speed_fraction` of its URDF velocity limit (at least
-/// 0.3 s), then the arm settles; an observation waits for a fresh frame and the detector.
+/// Sim time of the servo node's motions, by its own rules (`trajectory::move_duration`): a
+/// move lasts the slowest joint's travel at `speed_fraction` of its URDF velocity limit (at
+/// least 0.3 s), then the arm settles; an observation waits for a fresh frame and the detector.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MotionClock {
     pub speed_fraction: f64,
@@ -330,10 +330,14 @@ impl<'p> SimRobot<'p> {
 
     fn go(&mut self, q: [f64; 5]) {
         let q0 = self.sim.arm_positions();
-        let joints = self.sim.description.arm_joints();
-        let travel = (0..5)
-            .map(|i| (q[i] - q0[i]).abs() / (joints[i].velocity * self.clock.speed_fraction))
-            .fold(0.3, f64::max);
+        let limits: Vec<f64> = self
+            .sim
+            .description
+            .arm_joints()
+            .iter()
+            .map(|j| j.velocity)
+            .collect();
+        let travel = trajectory::move_duration(&q0, &q, &limits, self.clock.speed_fraction);
         self.clock.elapsed += travel + self.clock.settle;
         self.sim.set_arm_positions(&q);
         self.moves += 1;

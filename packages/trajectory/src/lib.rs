@@ -11,6 +11,8 @@
 //! - [`Execution::update`]: feedback, path / goal tolerance monitoring, success and abort;
 //!   [`Execution::cancel`] and [`Execution::replace`] (preemption).
 //! - [`Outcome`]: the `FollowJointTrajectory_Result` of every way a goal ends.
+//! - [`point_to_point`]: the one-point moves the servo and the row inspector send, and how
+//!   long they take.
 //!
 //! ```
 //! use interfaces::control_msgs::action::{FollowJointTrajectory_Goal, FollowJointTrajectory_Result};
@@ -51,6 +53,7 @@ mod error;
 mod execution;
 mod outcome;
 mod plan;
+pub mod point_to_point;
 mod spline;
 mod time;
 mod tolerance;
@@ -61,6 +64,7 @@ pub use error::Error;
 pub use execution::{Execution, Status};
 pub use outcome::Outcome;
 pub use plan::{Knot, Plan, State};
+pub use point_to_point::{move_duration, point_to_point_goal};
 pub use spline::Interpolation;
 pub use time::{duration_to_secs, secs_to_duration, secs_to_time, time_to_secs};
 pub use tolerance::{ERASE, Quantity, StateTolerance, Tolerances, Violation};

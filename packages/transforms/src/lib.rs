@@ -6,7 +6,7 @@
 use std::collections::{HashMap, VecDeque};
 
 use interfaces::builtin_interfaces::msg::Time;
-use interfaces::geometry_msgs::msg::{self, Transform, TransformStamped};
+use interfaces::geometry_msgs::msg::{self, Point, Pose, Transform, TransformStamped};
 use interfaces::std_msgs::msg::Header;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
@@ -50,6 +50,34 @@ pub struct TfBuffer {
 impl Default for TfBuffer {
     fn default() -> Self {
         TfBuffer::new(10.0, 0.2)
+    }
+}
+
+/// A `geometry_msgs/Pose` as an isometry.
+pub fn pose_isometry(p: &Pose) -> Isometry3<f64> {
+    let (t, r) = (&p.position, &p.orientation);
+    Isometry3::from_parts(
+        Translation3::new(t.x, t.y, t.z),
+        UnitQuaternion::from_quaternion(Quaternion::new(r.w, r.x, r.y, r.z)),
+    )
+}
+
+/// An isometry as a `geometry_msgs/Pose` (the inverse of [`pose_isometry`]).
+pub fn pose_msg(iso: &Isometry3<f64>) -> Pose {
+    let t = iso.translation.vector;
+    let r = iso.rotation.quaternion();
+    Pose {
+        position: Point {
+            x: t.x,
+            y: t.y,
+            z: t.z,
+        },
+        orientation: interfaces::geometry_msgs::msg::Quaternion {
+            x: r.i,
+            y: r.j,
+            z: r.k,
+            w: r.w,
+        },
     }
 }
 

@@ -24,7 +24,7 @@ use rand::rngs::StdRng;
 use row_inspection::{
     Annotation, BerryMap, BerryState, Detected, Event, FruitBand, InspectFailure, InspectorConfig,
     PlanConfig, Reach, ReachSets, Reading, Row, RowJob, RowReport, RowRobot, Stop, inspect_row,
-    plan_stops, pose3,
+    plan_stops,
 };
 use serde::Serialize;
 use servoing::{NgvsConfig, OnnxAccuracyModel, PbvsConfig, Robot, Step};
@@ -430,7 +430,7 @@ fn run_row(
         .filter(|b| {
             visited.iter().any(|s| {
                 // The stop's true base pose: where the base stood when the plan said s.
-                let footprint = placement * pose3(&s.pose);
+                let footprint = placement * s.pose.to_isometry();
                 let p = footprint.inverse() * Point3::from(b.widest_centre());
                 reach.facing([p.x, p.y, p.z], servoing::RHO).is_some()
             })
