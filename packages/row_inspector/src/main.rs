@@ -15,8 +15,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use interfaces::builtin_interfaces::msg::Time;
-use interfaces::control_msgs::action::{FollowJointTrajectory, FollowJointTrajectory_Goal};
-use interfaces::geometry_msgs::msg::{Point, Pose, PoseStamped, Quaternion};
+use interfaces::control_msgs::action::FollowJointTrajectory;
+use interfaces::geometry_msgs::msg::PoseStamped;
 use interfaces::nav_msgs::msg::Odometry;
 use interfaces::nav2_msgs::action::{NavigateToPose, NavigateToPose_Goal};
 use interfaces::sensor_msgs::msg::{Image, JointState};
@@ -27,11 +27,10 @@ use interfaces::strawberry_interfaces::action::{
 use interfaces::strawberry_interfaces::msg::{
     BerryInspection, BerryMap as BerryMapMsg, StrawberryDetection, WidestRegionArray,
 };
-use interfaces::trajectory_msgs::msg::{JointTrajectory, JointTrajectoryPoint};
 use interfaces::visualization_msgs::msg::MarkerArray;
 use kinematics::Kinematics;
 use mobile_base::Pose2;
-use nalgebra::{Isometry3, Point3, Quaternion as Q, UnitQuaternion};
+use nalgebra::{Isometry3, Point3};
 use node_runtime::clock::to_nanos;
 use node_runtime::{
     ActionClient, ActionEvent, ActionServer, GoalId, GoalState, Node, NodeParams, Publisher,
@@ -230,14 +229,9 @@ impl Io {
             tracing::warn!("action client: {e}");
         }
         while let Ok(Some((o, _))) = self.odom.take() {
-            let p = &o.pose.pose;
-            let q = UnitQuaternion::from_quaternion(Q::new(
-                p.orientation.w,
-                p.orientation.x,
-                p.orientation.y,
-                p.orientation.z,
-            ));
-            self.pose = Some(Pose2::new(p.position.x, p.position.y, q.euler_angles().2));
+            self.pose = Some(Pose2::from_isometry(&transforms::pose_isometry(
+                &o.pose.pose,
+            )));
         }
         while let Ok(Some((m, _))) = self.joints.take() {
             let mut q = [0.0; 5];
@@ -271,17 +265,20 @@ impl Io {
         }
     }
 
-    fn publish_map(&self, map: &BerryMap) {
+    /// Publish the map and its markers; the map's message.
+    fn publish_map(&self, map: &BerryMap) -> interfaces::strawberry_interfaces::msg::BerryMap {
         let stamp = self.node.now();
-        let _ = self.map_pub.publish(messages::berry_map(map, &stamp));
+        let msg = messages::berry_map(map, &stamp);
+        let _ = self.map_pub.publish(msg.clone());
         let _ = self.markers_pub.publish(messages::markers(map, &stamp));
+        msg
     }
 }
 
 /// The row inspection's robot over ROS 2 actions and topics.
-struct RosRowRobot {
+struct RosRowRobot<'k> {
     io: Rc<RefCell<Io>>,
-    kinematics: Kinematics,
+    kinematics: &'k Kinematics,
     /// base_footprint → base_link (the frame the servo and perception speak).
     footprint_to_base_link: Isometry3<f64>,
     params: Params,
@@ -310,7 +307,7 @@ fn wait_until(io: &Rc<RefCell<Io>>, timeout: f64, mut done: impl FnMut(&mut Io) 
     }
 }
 
-impl RosRowRobot {
+impl RosRowRobot<'_> {
     fn to_base_link(&self, p: [f64; 3]) -> [f64; 3] {
         let q = self.footprint_to_base_link.inverse() * Point3::from(p);
         [q.x, q.y, q.z]
@@ -323,23 +320,15 @@ impl RosRowRobot {
 
     fn move_arm(&mut self, q: [f64; 5]) -> Result<(), String> {
         let q0 = self.io.borrow().q.ok_or("no /joint_states from the arm")?;
-        let joints = self.kinematics.description().arm_joints();
-        let duration = (0..5)
-            .map(|i| (q[i] - q0[i]).abs() / (joints[i].velocity * self.params.speed_fraction))
-            .fold(0.3, f64::max);
-        let goal = FollowJointTrajectory_Goal {
-            trajectory: JointTrajectory {
-                joint_names: ARM_JOINTS.iter().map(|s| (*s).to_owned()).collect(),
-                points: vec![JointTrajectoryPoint {
-                    positions: q.to_vec(),
-                    velocities: vec![0.0; 5],
-                    time_from_start: trajectory::secs_to_duration(duration),
-                    ..Default::default()
-                }],
-                ..Default::default()
-            },
-            ..Default::default()
-        };
+        let limits: Vec<f64> = self
+            .kinematics
+            .description()
+            .arm_joints()
+            .iter()
+            .map(|j| j.velocity)
+            .collect();
+        let duration = trajectory::move_duration(&q0, &q, &limits, self.params.speed_fraction);
+        let goal = trajectory::point_to_point_goal(&ARM_JOINTS, &q, duration);
         let id = self
             .io
             .borrow_mut()
@@ -479,29 +468,16 @@ impl RosRowRobot {
 /// How far a widest region may lie from the map's point to be that berry (the tracker's gate).
 const TRACK_GATE: f64 = 0.025;
 
-impl RowRobot for RosRowRobot {
+impl RowRobot for RosRowRobot<'_> {
     fn drive_to(&mut self, pose: &Pose2) -> Result<f64, String> {
         let t0 = self.seconds();
-        let q = UnitQuaternion::from_euler_angles(0.0, 0.0, pose.yaw);
         let goal = NavigateToPose_Goal {
             pose: PoseStamped {
                 header: Header {
                     stamp: self.io.borrow().node.now(),
                     frame_id: "odom".into(),
                 },
-                pose: Pose {
-                    position: Point {
-                        x: pose.x,
-                        y: pose.y,
-                        z: 0.0,
-                    },
-                    orientation: Quaternion {
-                        x: q.i,
-                        y: q.j,
-                        z: q.k,
-                        w: q.w,
-                    },
-                },
+                pose: transforms::pose_msg(&pose.to_isometry()),
             },
             behavior_tree: String::new(),
         };
@@ -626,7 +602,16 @@ fn method_of(goal: &InspectRow_Goal, default: Method) -> u8 {
     }
 }
 
-/// Run one goal to its end; the result and whether it succeeded.
+/// The name of an Inspect.action method number (the report's label).
+fn method_name(method: u8) -> &'static str {
+    match method {
+        Inspect_Goal::METHOD_PBVS => "pbvs",
+        Inspect_Goal::METHOD_GBS => "gbs",
+        Inspect_Goal::METHOD_NGVS => "ngvs",
+        _ => "ngvs3d",
+    }
+}
+
 /// The standoff and stop spacing for `params` (thousands of IK problems: computed once per
 /// parameter set, not per goal).
 struct Layout {
@@ -733,7 +718,7 @@ fn run_goal(
     };
     let mut robot = RosRowRobot {
         io: Rc::clone(io),
-        kinematics: Kinematics::new(kinematics.description().clone()).expect("loaded once already"),
+        kinematics,
         footprint_to_base_link: kinematics
             .description()
             .fixed_transform("base_footprint", "base_link")
@@ -787,7 +772,7 @@ fn run_goal(
             });
             // The map on every change of a berry's state, not on every sighting.
             if !matches!(event, Event::Sighted { .. }) {
-                io.publish_map(map);
+                let _ = io.publish_map(map);
             }
         };
         let band = params.band();
@@ -802,8 +787,7 @@ fn run_goal(
         };
         inspect_row(&mut robot, job, &config, &mut on_event)
     };
-    io.borrow().publish_map(&outcome.map);
-    let msg = messages::berry_map(&outcome.map, &io.borrow().node.now());
+    let msg = io.borrow().publish_map(&outcome.map);
     result.berries = msg.berries;
     result.stops = plan.stops.len() as u32;
     result.revisits = outcome.revisits as u32;
@@ -826,7 +810,7 @@ fn run_goal(
         let report = RowReport::new(
             &format!("Row inspection, goal {goal_number}"),
             &row,
-            &format!("{:?}", params.method).to_lowercase(),
+            method_name(robot.method),
             outcome.stops.clone(),
             &outcome.map,
             &|id| (paths.get(&id).cloned(), None),
