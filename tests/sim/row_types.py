@@ -7,26 +7,16 @@ generator's output. Importing this module registers the types in ros2_types' loo
 """
 
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
-_INTEROP = Path(__file__).resolve().parents[1] / "interop"
-if str(_INTEROP) not in sys.path:
-    sys.path.insert(0, str(_INTEROP))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from idl_helpers import ls as _ls, msg as _msg, register  # noqa: E402
 
 from cyclonedds.idl import IdlStruct  # noqa: E402
 from cyclonedds.idl.types import float32, int32, int8, sequence, uint8, uint32  # noqa: E402
 
-import ros2_types as T  # noqa: E402
 from ros2_types import Header, Point, Time, UUID  # noqa: E402
-
-
-def _ls():
-    return field(default_factory=list)
-
-
-def _msg(cls):
-    return field(default_factory=cls)
 
 
 _SI = "strawberry_interfaces::msg::dds_"
@@ -117,8 +107,4 @@ class InspectRow_FeedbackMessage(IdlStruct, typename=f"{_RA}_FeedbackMessage_"):
     feedback: InspectRow_Feedback = _msg(InspectRow_Feedback)
 
 
-for _cls in list(globals().values()):
-    if isinstance(_cls, type) and issubclass(_cls, IdlStruct) and _cls is not IdlStruct \
-            and _cls.__module__ == __name__:
-        T.ROS_TYPES.setdefault(T.ros_type_name(_cls), _cls)
-del _cls
+register(globals(), __name__)

@@ -17,23 +17,13 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-_INTEROP = Path(__file__).resolve().parents[1] / "interop"
-if str(_INTEROP) not in sys.path:
-    sys.path.insert(0, str(_INTEROP))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from idl_helpers import ls as _ls, msg as _msg, register  # noqa: E402
 
 from cyclonedds.idl import IdlStruct  # noqa: E402
 from cyclonedds.idl.types import float32, float64, int32, int8, sequence, uint8, uint16  # noqa: E402
 
-import ros2_types as T  # noqa: E402  (also installs the one-blob uint8[] fast path)
 from ros2_types import Duration, Header, Quaternion, Time, UUID  # noqa: E402
-
-
-def _ls():
-    return field(default_factory=list)
-
-
-def _msg(cls):
-    return field(default_factory=cls)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -251,8 +241,4 @@ class FollowJointTrajectory_FeedbackMessage(IdlStruct, typename=f"{_FJT}_Feedbac
 # ---------------------------------------------------------------------------------------------
 # Register in ros2_types' lookup table (by ROS name, e.g. "sensor_msgs/msg/LaserScan").
 
-for _cls in list(globals().values()):
-    if isinstance(_cls, type) and issubclass(_cls, IdlStruct) and _cls is not IdlStruct \
-            and _cls.__module__ == __name__:
-        T.ROS_TYPES.setdefault(T.ros_type_name(_cls), _cls)
-del _cls
+register(globals(), __name__)
