@@ -16,9 +16,10 @@ use node_runtime::{ActionClient, GoalState, NoParams, Node, QosClass, Subscripti
 use robot_description::{ARM_JOINTS, HOME};
 use trajectory::secs_to_duration;
 
-fn domain() -> String {
-    // Distinct per test process (nextest runs each test in its own) and apart from others'.
-    (110 + std::process::id() % 40).to_string()
+fn domain() -> u16 {
+    // Distinct per test process (nextest runs each test in its own); the test binaries' ranges
+    // do not overlap: arm_driver 110-139, servo 140-169, node_runtime 170-229.
+    110 + (std::process::id() % 30) as u16
 }
 
 struct Driver(Child);
@@ -35,7 +36,7 @@ fn spawn_driver(extra: &[&str]) -> Driver {
     args.extend_from_slice(extra);
     let child = Command::new(env!("CARGO_BIN_EXE_arm_driver"))
         .args(&args)
-        .env("ROS_DOMAIN_ID", domain())
+        .env("ROS_DOMAIN_ID", domain().to_string())
         .env("RUST_LOG", "info")
         .stdout(Stdio::null())
         .stderr(Stdio::inherit())
@@ -52,8 +53,8 @@ struct Peer {
 
 impl Peer {
     fn new() -> Peer {
-        unsafe { std::env::set_var("ROS_DOMAIN_ID", domain()) };
-        let mut node = Node::<NoParams>::from_args("arm_test", Vec::<String>::new()).unwrap();
+        let mut node =
+            Node::<NoParams>::in_domain("arm_test", Vec::<String>::new(), domain()).unwrap();
         let joints = node
             .subscription::<JointState>("/joint_states", QosClass::Reliable)
             .unwrap();
@@ -245,7 +246,7 @@ fn watchdog_stops_the_arm_when_the_stream_dies() {
 fn unknown_backend_fails_the_start_clearly() {
     let output = Command::new(env!("CARGO_BIN_EXE_arm_driver"))
         .args(["--ros-args", "-p", "backend:=cr1-serial"])
-        .env("ROS_DOMAIN_ID", domain())
+        .env("ROS_DOMAIN_ID", domain().to_string())
         .output()
         .expect("arm_driver runs");
     assert!(!output.status.success());

@@ -52,8 +52,35 @@ impl<P: NodeParams> Node<P> {
         Self::from_args(default_name, std::env::args().skip(1))
     }
 
-    /// A node from explicit arguments (without the program name).
+    /// A node from explicit arguments (without the program name), on the domain of
+    /// `ROS_DOMAIN_ID` (0 when unset), as rcl does.
     pub fn from_args<I, S>(default_name: &str, args: I) -> Result<Self, RuntimeError>
+    where
+        I: IntoIterator<Item = S>,
+        S: Into<String>,
+    {
+        Self::build(default_name, args, None)
+    }
+
+    /// As [`Self::from_args`] on domain `domain_id`, whatever the environment says (tests and
+    /// tools that run several graphs in one process).
+    pub fn in_domain<I, S>(
+        default_name: &str,
+        args: I,
+        domain_id: u16,
+    ) -> Result<Self, RuntimeError>
+    where
+        I: IntoIterator<Item = S>,
+        S: Into<String>,
+    {
+        Self::build(default_name, args, Some(domain_id))
+    }
+
+    fn build<I, S>(
+        default_name: &str,
+        args: I,
+        domain_id: Option<u16>,
+    ) -> Result<Self, RuntimeError>
     where
         I: IntoIterator<Item = S>,
         S: Into<String>,
@@ -74,16 +101,24 @@ impl<P: NodeParams> Node<P> {
         let params = Parameters::<P>::load(&ros_args, &namespace, &name)?;
 
         // ros2-client ignores ROS_DOMAIN_ID; rcl reads it, so do we.
-        let domain_id = match std::env::var("ROS_DOMAIN_ID") {
-            Ok(v) if !v.trim().is_empty() => v
-                .trim()
-                .parse::<u16>()
-                .ok()
-                .filter(|d| *d <= 232)
-                .ok_or_else(|| {
-                    RuntimeError::Args(format!("ROS_DOMAIN_ID must be 0..=232, got '{v}'"))
-                })?,
-            _ => 0,
+        let domain_id = match domain_id {
+            Some(d) if d <= 232 => d,
+            Some(d) => {
+                return Err(RuntimeError::Args(format!(
+                    "domain id must be 0..=232, got {d}"
+                )));
+            }
+            None => match std::env::var("ROS_DOMAIN_ID") {
+                Ok(v) if !v.trim().is_empty() => v
+                    .trim()
+                    .parse::<u16>()
+                    .ok()
+                    .filter(|d| *d <= 232)
+                    .ok_or_else(|| {
+                        RuntimeError::Args(format!("ROS_DOMAIN_ID must be 0..=232, got '{v}'"))
+                    })?,
+                _ => 0,
+            },
         };
         let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
             .map_err(|e| RuntimeError::Dds(format!("participant on domain {domain_id}: {e:?}")))?;

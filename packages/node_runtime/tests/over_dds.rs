@@ -37,9 +37,10 @@ impl NodeParams for Params {
     }
 }
 
-fn domain() -> String {
-    // Distinct per test process so parallel runs do not meet.
-    (150 + std::process::id() % 80).to_string()
+fn domain() -> u16 {
+    // Distinct per test process (nextest runs each test in its own); the test binaries' ranges
+    // do not overlap: arm_driver 110-139, servo 140-169, node_runtime 170-229.
+    170 + (std::process::id() % 60) as u16
 }
 
 fn call<Req, Resp>(
@@ -96,16 +97,16 @@ where
 
 #[test]
 fn parameter_services_answer_both_mappings() {
-    // SAFETY: set before any thread of this test process reads the environment.
-    unsafe { std::env::set_var("ROS_DOMAIN_ID", domain()) };
-    let node = Node::<Params>::from_args(
+    let node = Node::<Params>::in_domain(
         "params_under_test",
         ["--ros-args", "-r", "__ns:=/robot1", "-p", "label:=b"],
+        domain(),
     )
     .unwrap();
     assert_eq!(node.fully_qualified_name(), "/robot1/params_under_test");
     let mut client_node =
-        Node::<node_runtime::NoParams>::from_args("param_client", Vec::<String>::new()).unwrap();
+        Node::<node_runtime::NoParams>::in_domain("param_client", Vec::<String>::new(), domain())
+            .unwrap();
     for mapping in [ServiceMapping::Enhanced, ServiceMapping::Cyclone] {
         let get = client::<GetParameters_Request, GetParameters_Response>(
             &mut client_node,
@@ -163,8 +164,7 @@ fn parameter_services_answer_both_mappings() {
 
 #[test]
 fn names_resolve_with_namespace_and_remaps() {
-    unsafe { std::env::set_var("ROS_DOMAIN_ID", domain()) };
-    let node = Node::<node_runtime::NoParams>::from_args(
+    let node = Node::<node_runtime::NoParams>::in_domain(
         "resolver",
         [
             "--ros-args",
@@ -175,6 +175,7 @@ fn names_resolve_with_namespace_and_remaps() {
             "--",
             "extra",
         ],
+        domain(),
     )
     .unwrap();
     assert_eq!(node.resolve("image"), "/camera/image_raw");
@@ -185,15 +186,50 @@ fn names_resolve_with_namespace_and_remaps() {
 }
 
 #[test]
+fn a_node_takes_its_domain_from_its_options() {
+    use interfaces::std_msgs::msg::String as RosString;
+    let err = Node::<node_runtime::NoParams>::in_domain("far", Vec::<String>::new(), 233)
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("0..=232"), "{err}");
+    // Two nodes on the option's domain meet; the environment is not read.
+    let d = domain();
+    let mut a =
+        Node::<node_runtime::NoParams>::in_domain("talker", Vec::<String>::new(), d).unwrap();
+    let mut b =
+        Node::<node_runtime::NoParams>::in_domain("listener", Vec::<String>::new(), d).unwrap();
+    let publisher = a
+        .publisher::<RosString>("/chatter", QosClass::Reliable)
+        .unwrap();
+    let subscription = b
+        .subscription::<RosString>("/chatter", QosClass::Reliable)
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while Instant::now() < deadline {
+        publisher
+            .publish(RosString {
+                data: "hello".into(),
+            })
+            .unwrap();
+        if let Ok(Some((m, _))) = subscription.take() {
+            assert_eq!(m.data, "hello");
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    panic!("nothing heard on domain {d}");
+}
+
+#[test]
 fn bad_parameters_fail_the_start_clearly() {
-    let err = Node::<Params>::from_args("bad", ["--ros-args", "-p", "rate:=1.0"])
+    let err = Node::<Params>::in_domain("bad", ["--ros-args", "-p", "rate:=1.0"], domain())
         .err()
         .unwrap();
     assert!(
         err.to_string().contains("unknown parameter 'rate'"),
         "{err}"
     );
-    let err = Node::<Params>::from_args("bad", ["--ros-args", "-p", "rate_hz:=fast"])
+    let err = Node::<Params>::in_domain("bad", ["--ros-args", "-p", "rate_hz:=fast"], domain())
         .err()
         .unwrap();
     assert!(
@@ -207,17 +243,21 @@ fn sim_time_follows_clock_and_logs_reach_rosout() {
     use interfaces::builtin_interfaces::msg::Time;
     use interfaces::rcl_interfaces::msg::Log;
     use interfaces::rosgraph_msgs::msg::Clock;
-    unsafe { std::env::set_var("ROS_DOMAIN_ID", domain()) };
     let mut publisher_node =
-        Node::<node_runtime::NoParams>::from_args("clock_source", Vec::<String>::new()).unwrap();
+        Node::<node_runtime::NoParams>::in_domain("clock_source", Vec::<String>::new(), domain())
+            .unwrap();
     let clock = publisher_node
         .publisher::<Clock>("/clock", QosClass::Clock)
         .unwrap();
     let rosout = publisher_node
         .subscription::<Log>("/rosout", QosClass::Rosout)
         .unwrap();
-    let node =
-        Node::<Params>::from_args("sim_timed", ["--ros-args", "-p", "use_sim_time:=true"]).unwrap();
+    let node = Node::<Params>::in_domain(
+        "sim_timed",
+        ["--ros-args", "-p", "use_sim_time:=true"],
+        domain(),
+    )
+    .unwrap();
     assert!(node.clock().use_sim_time());
     let deadline = Instant::now() + Duration::from_secs(20);
     let mut saw_log = false;
@@ -259,10 +299,10 @@ fn sim_time_follows_clock_and_logs_reach_rosout() {
 #[test]
 fn malformed_requests_are_dropped_and_the_server_keeps_serving() {
     use interfaces::std_msgs::msg::String as RosString;
-    unsafe { std::env::set_var("ROS_DOMAIN_ID", domain()) };
-    let _node = Node::<Params>::from_args("robust", Vec::<String>::new()).unwrap();
+    let _node = Node::<Params>::in_domain("robust", Vec::<String>::new(), domain()).unwrap();
     let mut client_node =
-        Node::<node_runtime::NoParams>::from_args("robust_client", Vec::<String>::new()).unwrap();
+        Node::<node_runtime::NoParams>::in_domain("robust_client", Vec::<String>::new(), domain())
+            .unwrap();
     // The right service type on the wire, a wrong payload: a string where names[] should be.
     let bad = client::<RosString, GetParameters_Response>(
         &mut client_node,
@@ -296,13 +336,13 @@ fn malformed_requests_are_dropped_and_the_server_keeps_serving() {
 fn ended_goals_expire_oldest_first() {
     use interfaces::strawberry_interfaces::action::{Inspect, Inspect_Goal, Inspect_Result};
     use node_runtime::{ActionClient, ActionEvent};
-    // SAFETY: set before any thread of this test process reads the environment.
-    unsafe { std::env::set_var("ROS_DOMAIN_ID", domain()) };
     let mut server_node =
-        Node::<node_runtime::NoParams>::from_args("expiry_server", Vec::<String>::new()).unwrap();
+        Node::<node_runtime::NoParams>::in_domain("expiry_server", Vec::<String>::new(), domain())
+            .unwrap();
     let mut server = server_node.action_server::<Inspect>("/expiry").unwrap();
     let mut client_node =
-        Node::<node_runtime::NoParams>::from_args("expiry_client", Vec::<String>::new()).unwrap();
+        Node::<node_runtime::NoParams>::in_domain("expiry_client", Vec::<String>::new(), domain())
+            .unwrap();
     let mut client = ActionClient::<Inspect>::new(&mut client_node, "/expiry").unwrap();
     let mut sent = Vec::new();
     for _ in 0..5 {
@@ -341,13 +381,13 @@ fn large_results_reach_the_client() {
     };
     use interfaces::strawberry_interfaces::msg::MappedBerry;
     use node_runtime::{ActionClient, ActionEvent};
-    // SAFETY: set before any thread of this test process reads the environment.
-    unsafe { std::env::set_var("ROS_DOMAIN_ID", domain()) };
     let mut server_node =
-        Node::<node_runtime::NoParams>::from_args("big_server", Vec::<String>::new()).unwrap();
+        Node::<node_runtime::NoParams>::in_domain("big_server", Vec::<String>::new(), domain())
+            .unwrap();
     let mut server = server_node.action_server::<InspectRow>("/big").unwrap();
     let mut client_node =
-        Node::<node_runtime::NoParams>::from_args("big_client", Vec::<String>::new()).unwrap();
+        Node::<node_runtime::NoParams>::in_domain("big_client", Vec::<String>::new(), domain())
+            .unwrap();
     let mut client = ActionClient::<InspectRow>::new(&mut client_node, "/big").unwrap();
     for berries in [2usize, 24, 200] {
         let id = client.send_goal(InspectRow_Goal::default()).unwrap();

@@ -23,8 +23,10 @@ use interfaces::strawberry_interfaces::msg::{
 use node_runtime::{ActionClient, NoParams, Node, Publisher, QosClass, Subscription};
 use robot_description::{HOME, RobotDescription};
 
-fn domain() -> String {
-    (160 + std::process::id() % 40).to_string()
+fn domain() -> u16 {
+    // Distinct per test process (nextest runs each test in its own); the test binaries' ranges
+    // do not overlap: arm_driver 110-139, servo 140-169, node_runtime 170-229.
+    140 + (std::process::id() % 30) as u16
 }
 
 fn secs(node: &Node<NoParams>) -> f64 {
@@ -42,7 +44,8 @@ impl Arm {
         let stop = Arc::new(AtomicBool::new(false));
         let flag = Arc::clone(&stop);
         let thread = std::thread::spawn(move || {
-            let mut node = Node::<NoParams>::from_args("arm", Vec::<String>::new()).unwrap();
+            let mut node =
+                Node::<NoParams>::in_domain("arm", Vec::<String>::new(), domain()).unwrap();
             let d = RobotDescription::load_default().unwrap();
             let mut arm = EmulatedArm::from_description(&d, &HOME).unwrap();
             let tolerances = Tolerances {
@@ -121,7 +124,7 @@ fn spawn_servo_with(extra: &[&str]) -> Servo {
         Command::new(env!("CARGO_BIN_EXE_servo"))
             .args(&args)
             .env("XDG_CACHE_HOME", std::env::temp_dir())
-            .env("ROS_DOMAIN_ID", domain())
+            .env("ROS_DOMAIN_ID", domain().to_string())
             .stdout(Stdio::null())
             .stderr(Stdio::inherit())
             .spawn()
@@ -148,8 +151,8 @@ struct World {
 
 impl World {
     fn new(berries: Vec<(i32, [f64; 3])>) -> World {
-        unsafe { std::env::set_var("ROS_DOMAIN_ID", domain()) };
-        let mut node = Node::<NoParams>::from_args("world", Vec::<String>::new()).unwrap();
+        let mut node =
+            Node::<NoParams>::in_domain("world", Vec::<String>::new(), domain()).unwrap();
         let regions = node
             .publisher("/strawberry/widest_regions", QosClass::Reliable)
             .unwrap();
@@ -435,7 +438,7 @@ fn failed_start(ros_args: &[&str]) -> String {
     let output = Command::new(env!("CARGO_BIN_EXE_servo"))
         .arg("--ros-args")
         .args(ros_args)
-        .env("ROS_DOMAIN_ID", domain())
+        .env("ROS_DOMAIN_ID", domain().to_string())
         .output()
         .expect("servo runs");
     assert!(!output.status.success());

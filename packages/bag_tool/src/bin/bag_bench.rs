@@ -190,9 +190,10 @@ fn main() -> anyhow::Result<()> {
     ];
 
     // The node first, so its writers exist when the recorder looks.
-    // SAFETY: no other thread runs yet.
-    unsafe { std::env::set_var("ROS_DOMAIN_ID", &domain) };
-    let mut node = Node::<NoParams>::from_args("bag_bench", Vec::<String>::new())?;
+    let domain_id: u16 = domain
+        .parse()
+        .map_err(|_| anyhow::anyhow!("ROS_DOMAIN_ID must be a number, got '{domain}'"))?;
+    let mut node = Node::<NoParams>::in_domain("bag_bench", Vec::<String>::new(), domain_id)?;
     let info = |frame: &str, stamp: Time| CameraInfo {
         header: header(stamp, frame),
         height: 480,
