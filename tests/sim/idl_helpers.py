@@ -14,9 +14,11 @@ from cyclonedds.idl import IdlStruct  # noqa: E402
 import ros2_types as T  # noqa: E402  (also installs the one-blob uint8[] fast path)
 
 
-def ls():
-    """An empty sequence field."""
-    return field(default_factory=list)
+def ls(default=None):
+    """A sequence or array field: empty, or a copy of `default`."""
+    if default is None:
+        return field(default_factory=list)
+    return field(default_factory=lambda: list(default))
 
 
 def msg(cls):

@@ -1,6 +1,7 @@
 """Hand-written Cyclone DDS types for the row inspection test, beyond tests/interop/ros2_types.py
 (which this module imports and extends; that file is not changed): strawberry_interfaces
-MappedBerry, BerryMap and the InspectRow action with its rosidl wrapper types.
+MappedBerry, BerryMap and the InspectRow action with its rosidl wrapper types, and
+nav_msgs/Odometry (Jazzy) with geometry_msgs PoseWithCovariance / TwistWithCovariance.
 
 Written by hand from interfaces/strawberry_interfaces/{msg,action}, never from the Rust
 generator's output. Importing this module registers the types in ros2_types' lookup table.
@@ -14,9 +15,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from idl_helpers import ls as _ls, msg as _msg, register  # noqa: E402
 
 from cyclonedds.idl import IdlStruct  # noqa: E402
-from cyclonedds.idl.types import float32, int32, int8, sequence, uint8, uint32  # noqa: E402
+from cyclonedds.idl.types import array, float32, float64, int32, int8, sequence, uint8, uint32  # noqa: E402
 
-from ros2_types import Header, Point, Time, UUID  # noqa: E402
+from ros2_types import Header, Point, Pose, Time, UUID  # noqa: E402
+from sim_types import Twist  # noqa: E402
 
 
 _SI = "strawberry_interfaces::msg::dds_"
@@ -105,6 +107,26 @@ class InspectRow_GetResult_Response(IdlStruct, typename=f"{_RA}_GetResult_Respon
 class InspectRow_FeedbackMessage(IdlStruct, typename=f"{_RA}_FeedbackMessage_"):
     goal_id: UUID = _msg(UUID)
     feedback: InspectRow_Feedback = _msg(InspectRow_Feedback)
+
+
+@dataclass
+class PoseWithCovariance(IdlStruct, typename="geometry_msgs::msg::dds_::PoseWithCovariance_"):
+    pose: Pose = _msg(Pose)
+    covariance: array[float64, 36] = _ls([0.0] * 36)
+
+
+@dataclass
+class TwistWithCovariance(IdlStruct, typename="geometry_msgs::msg::dds_::TwistWithCovariance_"):
+    twist: Twist = _msg(Twist)
+    covariance: array[float64, 36] = _ls([0.0] * 36)
+
+
+@dataclass
+class Odometry(IdlStruct, typename="nav_msgs::msg::dds_::Odometry_"):
+    header: Header = _msg(Header)
+    child_frame_id: str = ""
+    pose: PoseWithCovariance = _msg(PoseWithCovariance)
+    twist: TwistWithCovariance = _msg(TwistWithCovariance)
 
 
 register(globals(), __name__)

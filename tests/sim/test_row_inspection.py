@@ -3,7 +3,7 @@
 a short seeded row, the perception and servo stack, base_driver (NavigateToPose on /odom and
 /cmd_vel) and row_inspector; the peer sends `/inspect_row` goals as `ros2 action send_goal`
 would and checks the result, the feedback, the latched berry map and the report; a zero-length
-row is refused with its reason; a cancel stops the row.
+row is refused with its reason; a cancel stops the row, and stops the driving base within 0.5 s.
 
     cargo build -p launch -p sim_node -p detector -p widest_region -p servo -p base_driver \
         -p row_inspector && .venv/bin/python -m pytest tests/sim/test_row_inspection.py -v
@@ -20,6 +20,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from pathlib import Path
@@ -174,3 +175,48 @@ def test_a_cancel_stops_the_row(stack):
     took = time.monotonic() - sent["at"]
     # The running look or inspection is cut short: well under a berry's time.
     assert took < 15.0, f"the row took {took:.1f} s to stop after the cancel"
+
+
+def test_a_cancel_while_driving_stops_the_base_within_half_a_second(stack):
+    """The issue's bound: cancelling InspectRow while the base drives brings it to rest within
+    0.5 s of the robot's clock (the /odom stamps: sim time, so a loaded machine does not count)."""
+    peer, client, _, context = stack
+    odom = peer.subscribe("/odom", RT.Odometry)
+    gid = uuid.uuid4().bytes
+    state = {"phase": None, "cancel": None, "speed": None, "rest": None}
+    done = threading.Event()
+
+    def stamp(o):
+        return o.header.stamp.sec + o.header.stamp.nanosec * 1e-9
+
+    def watch():
+        # Cancel at the first /odom sample of a navigate phase faster than 0.3 m/s.
+        while not done.is_set():
+            for o in odom.take():
+                v = math.hypot(o.twist.twist.linear.x, o.twist.twist.linear.y)
+                if state["cancel"] is None:
+                    if state["phase"] == "navigate" and v > 0.3:
+                        client.cancel_client.send(
+                            T.CancelGoal_Request(goal_info=T.GoalInfo(goal_id=T.UUID(uuid=gid))))
+                        state["cancel"], state["speed"] = stamp(o), v
+                elif state["rest"] is None and v < 0.01:
+                    state["rest"] = stamp(o)
+            time.sleep(0.005)
+
+    watcher = threading.Thread(target=watch, daemon=True)
+    watcher.start()
+    try:
+        out = client.send_goal(goal(), timeout=300.0, goal_id=gid,
+                               feedback_cb=lambda f: state.__setitem__("phase", f.phase))
+        until = time.monotonic() + 5.0
+        while state["cancel"] is not None and state["rest"] is None and time.monotonic() < until:
+            time.sleep(0.05)
+    finally:
+        done.set()
+        watcher.join(5.0)
+    assert state["cancel"] is not None, f"the base never drove faster than 0.3 m/s: {out.status}{context()}"
+    assert out.status == CANCELED, f"status {out.status}: {out.result.message}{context()}"
+    assert state["rest"] is not None, f"the base did not stop after the cancel{context()}"
+    took = state["rest"] - state["cancel"]
+    print(f"cancelled at {state['speed']:.2f} m/s: at rest {took:.3f} s (sim) later")
+    assert took <= 0.5, f"the base took {took:.2f} s (sim) to stop from {state['speed']:.2f} m/s"
