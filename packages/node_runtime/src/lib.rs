@@ -13,6 +13,7 @@ pub mod action;
 pub mod action_client;
 pub mod args;
 pub mod clock;
+pub mod domain_lease;
 pub mod image_transport;
 pub mod logging;
 mod node;

@@ -24,9 +24,9 @@ use node_runtime::{ActionClient, NoParams, Node, Publisher, QosClass, Subscripti
 use robot_description::{HOME, RobotDescription};
 
 fn domain() -> u16 {
-    // Distinct per test process (nextest runs each test in its own); the test binaries' ranges
-    // do not overlap: arm_driver 110-139, servo 140-169, node_runtime 170-229.
-    140 + (std::process::id() % 30) as u16
+    // A domain no other process on the machine holds; the test binaries' ranges do not overlap
+    // either: arm_driver 110-139, servo 140-169, node_runtime 170-229.
+    node_runtime::domain_lease::process_domain(140..=169)
 }
 
 fn secs(node: &Node<NoParams>) -> f64 {
