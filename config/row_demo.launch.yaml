@@ -1,4 +1,4 @@
-# The row inspection demo (`cargo xtask demo`): the sim with a 1.2 m row, the perception and
+# The row inspection demo (`cargo xtask demo`): the sim with a 0.9 m row, the perception and
 # servo stack, the base driver (NavigateToPose on /odom and /cmd_vel) and the row inspector,
 # each node its own process, as `ros2 launch` would start them. Nodes run in the repository
 # root, so paths are relative to it.
@@ -10,9 +10,9 @@ nodes:
     name: sim
     parameters:
       seed: 7
-      # 4 plants, 1.2 m of row (xtask's inspect_row goal runs from x = -0.6 to 0.6): three stops of
-      # the base, a demo of a few minutes; row_eval inspects rows of any length.
-      plants_per_row: 4
+      # 3 plants, 0.9 m of row (xtask's inspect_row goal runs from x = -0.45 to 0.45): a few stops
+      # of the base, a demo of a few minutes; row_eval inspects rows of any length.
+      plants_per_row: 3
       rate_factor: 1.0
       camera_rate_hz: 10.0
       publish_compressed: true

@@ -58,7 +58,7 @@ enum Task {
         #[arg(long)]
         no_lint: bool,
     },
-    /// The simulated inspection demo (the README's main command): a 1.2 m row inspected by
+    /// The simulated inspection demo (the README's main command): a 0.9 m row inspected by
     /// the moving base, or with --view the berries in one view.
     Demo {
         /// pbvs, gbs, ngvs or ngvs3d (NGVS also along the view axis: the validated best).
@@ -402,7 +402,7 @@ fn build_demo(root: &Path) -> Result<()> {
 
 /// The simulated inspection: the sim and the stack as separate processes, the run recorded to
 /// a bag, a per-berry table and a report. The row demo (config/row_demo.launch.yaml): an
-/// /inspect_row goal over the sim's 1.2 m row, target/demo/row_report/. With `view`
+/// /inspect_row goal over the sim's 0.9 m row, target/demo/row_report/. With `view`
 /// (config/demo.launch.yaml): an /inspect goal over the berries in view, target/demo/report.html.
 fn demo(method: &str, view: bool) -> Result<()> {
     let started = std::time::Instant::now();
@@ -450,12 +450,12 @@ fn demo(method: &str, view: bool) -> Result<()> {
             .spawn()
             .context("starting inspect")?
     } else {
-        // The row of config/row_demo.launch.yaml: 4 plants 0.3 m apart about x = 0, the fruit
+        // The row of config/row_demo.launch.yaml: 3 plants 0.3 m apart about x = 0, the fruit
         // line at y = -0.16 (sim::world).
         Command::new(bin.join("inspect_row"))
             .current_dir(&root)
             .args(["--method", method])
-            .args(["--start", "-0.6", "-0.16", "--end", "0.6", "-0.16"])
+            .args(["--start", "-0.45", "-0.16", "--end", "0.45", "-0.16"])
             .spawn()
             .context("starting inspect_row")?
     };
