@@ -375,6 +375,29 @@ def test_regenerate_world(peer, fx, seed, plants):
 # action
 
 
+def test_a_duplicate_goal_id_is_refused_and_not_run_again(peer, fx):
+    """rclcpp's rule: a SendGoal whose goal id the server knows is rejected, and the goal runs
+    once (the fixture's goal publishes its 3 feedback messages once)."""
+    client = peer.action_client("/interop/inspect", T.Inspect_Goal)
+    gid = uuid.uuid4().bytes
+    goal = T.Inspect_Goal(track_ids=[7], method=T.Inspect_Goal.METHOD_NGVS,
+                          timeout_per_berry=T.Duration(sec=3, nanosec=0))
+    try:
+        first = client.send_goal(goal, timeout=60.0, goal_id=gid)
+        again = client.send_goal(goal, timeout=20.0, goal_id=gid)
+    except (R.PeerTimeout, ValueError) as e:
+        pytest.fail(f"{e}{fx.context()}", pytrace=False)
+    e = Expect("a goal id sent twice", fx)
+    e.eq("first accepted", first.accepted, True)
+    e.eq("first status", R.STATUS_NAMES.get(first.status, first.status), "SUCCEEDED")
+    e.eq("first feedback messages", len(first.feedback), 3)
+    e.eq("second accepted", again.accepted, False)
+    time.sleep(1.0)
+    extra = [fm for fm in client.feedback_sub.take() if bytes(fm.goal_id.uuid) == gid]
+    e.eq("feedback for the id after the refusal", len(again.feedback) + len(extra), 0)
+    e.check()
+
+
 @pytest.mark.parametrize("track_ids", [[5, 9, 11], []])
 def test_inspect_action(peer, fx, track_ids):
     goal = T.Inspect_Goal(track_ids=track_ids, method=T.Inspect_Goal.METHOD_NGVS,
