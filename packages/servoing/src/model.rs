@@ -9,7 +9,7 @@ use crate::{Result, ServoError, View};
 pub const DISPLACEMENT_UNIT_M: f64 = 0.01;
 
 /// The most ensemble heads a model may have (a [`Prediction`] stays `Copy`).
-pub const MAX_HEADS: usize = 8;
+pub const MAX_HEADS: usize = 16;
 
 /// The model's answer for one displacement.
 #[derive(Debug, Clone, Copy, PartialEq)]
