@@ -298,6 +298,11 @@ impl Io {
             }
         }
         self.inspect.expire(16);
+        // SIGINT / SIGTERM while a goal runs: stop it at its next step (it ends ABORTED and the
+        // node exits) rather than finishing every berry first.
+        if self.current.is_some() && !self.node.ok() {
+            self.stop = true;
+        }
     }
 
     pub fn next_goal(&mut self) -> Option<(GoalId, Inspect_Goal)> {
@@ -322,10 +327,13 @@ impl Io {
         self.cancel_requested = false;
     }
 
-    pub fn finish(&mut self, id: &GoalId, result: Inspect_Result) {
+    pub fn finish(&mut self, id: &GoalId, mut result: Inspect_Result) {
         let r = if self.cancel_requested {
             self.inspect.canceled(id, result)
         } else if self.stop || result.succeeded == 0 {
+            if !self.node.ok() {
+                result.message = format!("the servo is shutting down: {}", result.message);
+            }
             // Nothing read (every berry failed, or none to inspect): the goal did not do what
             // it was sent for; the inspections and the message say why.
             self.inspect.abort(id, result)

@@ -432,6 +432,61 @@ fn cancel_mid_motion_stops_the_arm() {
     }
 }
 
+/// rclcpp's nodes end on SIGINT whatever they are doing: a running goal stops at its next step
+/// and the node exits within 2 s (the bound; the launcher SIGKILLs after 15 s).
+#[test]
+fn sigint_mid_motion_ends_the_goal_and_the_node_within_two_seconds() {
+    let mut world = World::new(vec![(1, [1.30, 0.05, 0.95])]);
+    let _arm = Arm::start();
+    // Slow moves: finishing the goal first would take far longer than the bound.
+    let mut servo = spawn_servo_with(&["-p", "speed_fraction:=0.05"]);
+    let mut client = ActionClient::<Inspect>::new(&mut world.node, "/inspect").unwrap();
+    let id = client.send_goal(pbvs_goal()).unwrap();
+    let start = Instant::now();
+    // Until the arm is under way for the berry.
+    while !world
+        .latest
+        .as_ref()
+        .is_some_and(|q| (q[1] - HOME[1]).abs() > 0.05)
+    {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the arm never moved"
+        );
+        client.poll().unwrap();
+        world.tick(true);
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(
+        !client.state(&id).is_some_and(|s| s.is_terminal()),
+        "the goal ended before the signal"
+    );
+    let interrupted = Instant::now();
+    let killed = Command::new("kill")
+        .args(["-INT", &servo.0.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = loop {
+        if let Some(status) = servo.0.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            interrupted.elapsed() < Duration::from_secs(10),
+            "the servo still runs 10 s after SIGINT"
+        );
+        client.poll().unwrap();
+        world.tick(true);
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let took = interrupted.elapsed();
+    assert!(status.success(), "the servo exited with {status}");
+    assert!(
+        took <= Duration::from_secs(2),
+        "the servo took {took:?} to exit after SIGINT"
+    );
+}
+
 /// Runs the servo with these ROS arguments, asserts that it failed to start, and returns
 /// what it wrote to stderr.
 fn failed_start(ros_args: &[&str]) -> String {
