@@ -247,3 +247,35 @@ def test_bad_input_is_rejected_and_the_node_keeps_running(stack):
             continue
     assert ok, f"no detections for a good frame after the bad ones{bad.context()}"
     assert ok[0].header.stamp.sec == 6 and ok[0].image_width == w
+
+
+def test_detector_parameters_take_effect_when_set(stack):
+    """`ros2 param set /detector ...`: a parameter that is not read-only takes effect from the
+    next frame (the confidence filters the published scores, the debug image stops and starts);
+    a read-only one is refused with the reason."""
+    peer, procs = stack
+    det = peer.subscribe("/strawberry/detections", T.StrawberryDetectionArray, QOS_RELIABLE)
+    dbg = peer.subscribe("/strawberry/debug_image", T.Image, QOS_SENSOR)
+
+    def set_and_collect(sub, values, seconds=3.0):
+        res = peer.param_set("/detector", values)
+        assert all(r.successful for r in res), [r.reason for r in res]
+        time.sleep(1.5)  # frames already in the model when the set came
+        sub.take()
+        time.sleep(seconds)  # the camera runs at 2 Hz here
+        return sub.take()
+
+    try:
+        strict = set_and_collect(det, {"confidence": 0.999})
+        assert strict, f"no detection sets after the set{ctx(procs)}"
+        scores = [d.score for m in strict for d in m.detections]
+        assert all(s >= 0.999 for s in scores), f"scores below the new confidence: {scores}"
+        loose = set_and_collect(det, {"confidence": 0.5})
+        scores = [d.score for m in loose for d in m.detections]
+        assert any(s < 0.999 for s in scores), f"the confidence did not come back down: {scores}"
+        assert not set_and_collect(dbg, {"publish_debug_image": False}), "debug images after turning them off"
+        assert set_and_collect(dbg, {"publish_debug_image": True}), f"no debug images after turning them on{ctx(procs)}"
+        refused = peer.param_set("/detector", {"model": "other.onnx"})
+        assert not refused[0].successful and "read-only" in refused[0].reason, refused[0]
+    finally:
+        peer.param_set("/detector", {"confidence": 0.5, "publish_debug_image": True})

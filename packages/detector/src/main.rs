@@ -303,15 +303,20 @@ struct Faults {
     dropped: u64,
 }
 
-fn run_node() -> anyhow::Result<()> {
-    let mut node = Node::<Params>::init("detector").context("starting the detector node")?;
-    let params = node.params().get();
-    let config = DecodeConfig {
+/// The decoder's thresholds from the parameters (live: applied when set).
+fn decode_config(params: &Params) -> DecodeConfig {
+    DecodeConfig {
         confidence: params.confidence as f32,
         iou: params.iou as f32,
         max_detections: params.max_detections as usize,
-    };
-    let mut detector = Detector::load(&params.model, config)
+    }
+}
+
+fn run_node() -> anyhow::Result<()> {
+    let mut node = Node::<Params>::init("detector").context("starting the detector node")?;
+    let mut params = node.params().get();
+    let mut params_version = node.params().version();
+    let mut detector = Detector::load(&params.model, decode_config(&params))
         .with_context(|| format!("loading the model (parameter model = {})", params.model))?;
     tracing::info!(
         "model {} ({} channels, {}x{} input, classes {:?})",
@@ -351,6 +356,24 @@ fn run_node() -> anyhow::Result<()> {
     let mut processed = 0u64;
     let mut busy = Duration::ZERO;
     while node.ok() {
+        // Every parameter not declared read-only takes effect from the next frame.
+        if node.params().version() != params_version {
+            params_version = node.params().version();
+            params = node.params().get();
+            detector.config = decode_config(&params);
+            sync.set_tolerances(
+                (params.sync_tolerance_ms * 1e6) as i64,
+                (params.max_wait_ms * 1e6) as i64,
+            );
+            tracing::info!(
+                "parameters updated: confidence {}, iou {}, max_detections {}, debug image {}, markers {}",
+                params.confidence,
+                params.iou,
+                params.max_detections,
+                params.publish_debug_image,
+                params.publish_markers
+            );
+        }
         let mut events = Vec::new();
         let mut idle = true;
         while let Ok(Some((m, _))) = tf_static_sub.take() {
@@ -402,7 +425,6 @@ fn run_node() -> anyhow::Result<()> {
             let (color, depth) = match event {
                 Event::Paired(c, d) => (c, Some(d)),
                 Event::Alone(c) if wait_for_depth => {
-                    let params = node.params().get();
                     let stand_in = stand_in_depth(&c, &recent_depths, &tf, &params);
                     if stand_in.is_some() {
                         faults.stood_in += 1;

@@ -37,6 +37,12 @@ impl<C, D> Synchronizer<C, D> {
         }
     }
 
+    /// New tolerances (a live parameter set); frames already waiting keep waiting.
+    pub fn set_tolerances(&mut self, tolerance_ns: i64, max_wait_ns: i64) {
+        self.tolerance_ns = tolerance_ns;
+        self.max_wait_ns = max_wait_ns;
+    }
+
     pub fn push_color(&mut self, stamp_ns: i64, color: C) -> Vec<Event<C, D>> {
         if !self.wait_for_depth {
             return match self.take_depth(stamp_ns) {
