@@ -23,8 +23,11 @@ pub enum WidestError {
     Method(String),
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// As a ROS parameter: the string `contour_max` or `regressor`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Method {
+    #[serde(alias = "contourmax", alias = "ContourMax")]
     ContourMax,
     Regressor,
 }

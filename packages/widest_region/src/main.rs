@@ -27,7 +27,7 @@ use widest_region::{Method, Regressor, lift, widest_pixels};
 #[serde(deny_unknown_fields, default)]
 struct Params {
     /// `contour_max` (thesis §4.4.1) or `regressor` (§4.4.2).
-    method: String,
+    method: Method,
     /// ONNX regressor (used when method = regressor).
     model: String,
     /// Frame of `point_base`.
@@ -57,7 +57,7 @@ struct Params {
 impl Default for Params {
     fn default() -> Self {
         Params {
-            method: "regressor".into(),
+            method: Method::Regressor,
             model: "models/widest_region/widest_region.onnx".into(),
             target_frame: "base_link".into(),
             detections_topic: "/strawberry/detections".into(),
@@ -77,7 +77,6 @@ impl Default for Params {
 
 impl NodeParams for Params {
     fn validate(&self) -> Result<(), String> {
-        self.method.parse::<Method>().map_err(|e| e.to_string())?;
         if !(self.sync_tolerance_ms >= 0.0 && self.sync_window_ms >= self.sync_tolerance_ms) {
             return Err(
                 "sync_tolerance_ms must be >= 0 and sync_window_ms >= sync_tolerance_ms".into(),
@@ -174,7 +173,7 @@ fn main() -> anyhow::Result<()> {
     let mut node =
         Node::<Params>::init("widest_region").context("starting the widest_region node")?;
     let params = node.params().get();
-    let mut regressor = match params.method.parse::<Method>()? {
+    let mut regressor = match params.method {
         Method::Regressor => Some(Regressor::load(&params.model).with_context(|| {
             format!("loading the regressor (parameter model = {})", params.model)
         })?),
@@ -208,7 +207,7 @@ fn main() -> anyhow::Result<()> {
     while node.ok() {
         let mut idle = true;
         let params = node.params().get();
-        let method: Method = params.method.parse().unwrap_or(Method::ContourMax);
+        let method = params.method;
         if method == Method::Regressor && regressor.is_none() {
             match Regressor::load(&params.model) {
                 Ok(r) => regressor = Some(r),
