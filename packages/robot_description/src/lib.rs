@@ -417,6 +417,11 @@ impl RobotDescription {
         &self.arm
     }
 
+    /// Velocity limits of the arm joints, in [`ARM_JOINTS`] order (rad/s).
+    pub fn arm_velocity_limits(&self) -> Vec<f64> {
+        self.arm.iter().map(|j| j.velocity).collect()
+    }
+
     /// Lower and upper limits of the arm joints, in [`ARM_JOINTS`] order (rad).
     pub fn arm_limits(&self) -> ([f64; 5], [f64; 5]) {
         let mut lower = [0.0; 5];

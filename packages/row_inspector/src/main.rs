@@ -320,13 +320,7 @@ impl RosRowRobot<'_> {
 
     fn move_arm(&mut self, q: [f64; 5]) -> Result<(), String> {
         let q0 = self.io.borrow().q.ok_or("no /joint_states from the arm")?;
-        let limits: Vec<f64> = self
-            .kinematics
-            .description()
-            .arm_joints()
-            .iter()
-            .map(|j| j.velocity)
-            .collect();
+        let limits = self.kinematics.description().arm_velocity_limits();
         let duration = trajectory::move_duration(&q0, &q, &limits, self.params.speed_fraction);
         let goal = trajectory::point_to_point_goal(&ARM_JOINTS, &q, duration);
         let id = self

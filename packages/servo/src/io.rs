@@ -553,13 +553,7 @@ impl Io {
         let q0 = self
             .q
             .ok_or_else(|| ServoError::Robot("no /joint_states from the arm".into()))?;
-        let limits: Vec<f64> = self
-            .kin
-            .description()
-            .arm_joints()
-            .iter()
-            .map(|j| j.velocity)
-            .collect();
+        let limits = self.kin.description().arm_velocity_limits();
         let duration = trajectory::move_duration(&q0, q, &limits, self.timing.speed_fraction);
         let goal = trajectory::point_to_point_goal(&ARM_JOINTS, q, duration);
         let id = self

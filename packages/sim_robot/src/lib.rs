@@ -330,13 +330,7 @@ impl<'p> SimRobot<'p> {
 
     fn go(&mut self, q: [f64; 5]) {
         let q0 = self.sim.arm_positions();
-        let limits: Vec<f64> = self
-            .sim
-            .description
-            .arm_joints()
-            .iter()
-            .map(|j| j.velocity)
-            .collect();
+        let limits = self.sim.description.arm_velocity_limits();
         let travel = trajectory::move_duration(&q0, &q, &limits, self.clock.speed_fraction);
         self.clock.elapsed += travel + self.clock.settle;
         self.sim.set_arm_positions(&q);
