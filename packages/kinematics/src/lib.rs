@@ -521,6 +521,16 @@ impl Kinematics {
         rho: f64,
         seed: Option<&ArmJoints>,
     ) -> Result<ArmJoints> {
+        let (camera, view) = self.facing_camera(target, rho)?;
+        self.camera_ik(&camera, &view, seed)
+    }
+
+    /// Where [`Self::facing`] puts the camera and which way it looks (base_link).
+    fn facing_camera(
+        &self,
+        target: &Vector3<f64>,
+        rho: f64,
+    ) -> Result<(Vector3<f64>, Vector3<f64>)> {
         if !target.iter().all(|v| v.is_finite()) || !rho.is_finite() || rho < 0.0 {
             return Err(Error::InvalidGoal(format!(
                 "facing {:?} from {rho} m",
@@ -529,7 +539,7 @@ impl Kinematics {
         }
         let view = self.horizontal_approach(target)?;
         let camera = target + Vector3::z() * self.projector_below_camera - view * rho;
-        self.camera_ik(&camera, &view, seed)
+        Ok((camera, view))
     }
 
     /// Joints that put the colour camera's optical centre at `position` looking along `view`
@@ -577,18 +587,7 @@ impl Kinematics {
         view: &Vector3<f64>,
         seed: Option<&ArmJoints>,
     ) -> Result<ArmJoints> {
-        if !position.iter().chain(view.iter()).all(|v| v.is_finite()) {
-            return Err(Error::InvalidGoal(format!(
-                "position {:?}, view {:?}",
-                position.as_slice(),
-                view.as_slice()
-            )));
-        }
-        let view = view
-            .try_normalize(1e-9)
-            .ok_or_else(|| Error::InvalidGoal("zero view direction".into()))?;
-        self.check_reach(tip, position, &view)?;
-        let seeds = self.seeds(position, &view, seed);
+        let (view, seeds) = self.checked_goal(tip, position, view, seed)?;
         let best = match self.descend_within_limits(tip, position, &view, &seeds, false) {
             Ok(q) => return Ok(q),
             Err(best) => best,
@@ -624,6 +623,29 @@ impl Kinematics {
         })
     }
 
+    /// The unit view of a goal the links can reach, and the seeds to descend from.
+    fn checked_goal(
+        &self,
+        tip: Tip,
+        position: &Vector3<f64>,
+        view: &Vector3<f64>,
+        seed: Option<&ArmJoints>,
+    ) -> Result<(Vector3<f64>, Vec<ArmJoints>)> {
+        if !position.iter().chain(view.iter()).all(|v| v.is_finite()) {
+            return Err(Error::InvalidGoal(format!(
+                "position {:?}, view {:?}",
+                position.as_slice(),
+                view.as_slice()
+            )));
+        }
+        let view = view
+            .try_normalize(1e-9)
+            .ok_or_else(|| Error::InvalidGoal("zero view direction".into()))?;
+        self.check_reach(tip, position, &view)?;
+        let seeds = self.seeds(position, &view, seed);
+        Ok((view, seeds))
+    }
+
     /// The first of `seeds` whose descent within the joint limits fits the pose, or the
     /// smallest (position, angle) error reached.
     fn descend_within_limits(
@@ -656,14 +678,8 @@ impl Kinematics {
         rho: f64,
         seed: Option<&ArmJoints>,
     ) -> Option<ArmJoints> {
-        if !target.iter().all(|v| v.is_finite()) || !rho.is_finite() || rho < 0.0 {
-            return None;
-        }
-        let view = self.horizontal_approach(target).ok()?;
-        let camera = target + Vector3::z() * self.projector_below_camera - view * rho;
-        let view = view.try_normalize(1e-9)?;
-        self.check_reach(Tip::Camera, &camera, &view).ok()?;
-        let seeds = self.seeds(&camera, &view, seed);
+        let (camera, view) = self.facing_camera(target, rho).ok()?;
+        let (view, seeds) = self.checked_goal(Tip::Camera, &camera, &view, seed).ok()?;
         // `facing` also accepts, rarely, a pose that only an unbounded descent wrapped by a
         // full turn of a joint finds: this answer is the conservative one.
         self.descend_within_limits(Tip::Camera, &camera, &view, &seeds, true)
