@@ -43,6 +43,11 @@ fn domain() -> u16 {
     node_runtime::domain_lease::process_domain(170..=229)
 }
 
+/// A node without parameters or arguments on this process's domain.
+fn plain_node(name: &str) -> Node<node_runtime::NoParams> {
+    Node::in_domain(name, Vec::<String>::new(), domain()).unwrap()
+}
+
 fn call<Req, Resp>(
     client: &ros2_client::Client<Req, Resp>,
     request: Req,
@@ -104,9 +109,7 @@ fn parameter_services_answer_both_mappings() {
     )
     .unwrap();
     assert_eq!(node.fully_qualified_name(), "/robot1/params_under_test");
-    let mut client_node =
-        Node::<node_runtime::NoParams>::in_domain("param_client", Vec::<String>::new(), domain())
-            .unwrap();
+    let mut client_node = plain_node("param_client");
     for mapping in [ServiceMapping::Enhanced, ServiceMapping::Cyclone] {
         let get = client::<GetParameters_Request, GetParameters_Response>(
             &mut client_node,
@@ -243,9 +246,7 @@ fn sim_time_follows_clock_and_logs_reach_rosout() {
     use interfaces::builtin_interfaces::msg::Time;
     use interfaces::rcl_interfaces::msg::Log;
     use interfaces::rosgraph_msgs::msg::Clock;
-    let mut publisher_node =
-        Node::<node_runtime::NoParams>::in_domain("clock_source", Vec::<String>::new(), domain())
-            .unwrap();
+    let mut publisher_node = plain_node("clock_source");
     let clock = publisher_node
         .publisher::<Clock>("/clock", QosClass::Clock)
         .unwrap();
@@ -300,9 +301,7 @@ fn sim_time_follows_clock_and_logs_reach_rosout() {
 fn malformed_requests_are_dropped_and_the_server_keeps_serving() {
     use interfaces::std_msgs::msg::String as RosString;
     let _node = Node::<Params>::in_domain("robust", Vec::<String>::new(), domain()).unwrap();
-    let mut client_node =
-        Node::<node_runtime::NoParams>::in_domain("robust_client", Vec::<String>::new(), domain())
-            .unwrap();
+    let mut client_node = plain_node("robust_client");
     // The right service type on the wire, a wrong payload: a string where names[] should be.
     let bad = client::<RosString, GetParameters_Response>(
         &mut client_node,
@@ -336,13 +335,9 @@ fn malformed_requests_are_dropped_and_the_server_keeps_serving() {
 fn ended_goals_expire_oldest_first() {
     use interfaces::strawberry_interfaces::action::{Inspect, Inspect_Goal, Inspect_Result};
     use node_runtime::{ActionClient, ActionEvent};
-    let mut server_node =
-        Node::<node_runtime::NoParams>::in_domain("expiry_server", Vec::<String>::new(), domain())
-            .unwrap();
+    let mut server_node = plain_node("expiry_server");
     let mut server = server_node.action_server::<Inspect>("/expiry").unwrap();
-    let mut client_node =
-        Node::<node_runtime::NoParams>::in_domain("expiry_client", Vec::<String>::new(), domain())
-            .unwrap();
+    let mut client_node = plain_node("expiry_client");
     let mut client = ActionClient::<Inspect>::new(&mut client_node, "/expiry").unwrap();
     let mut sent = Vec::new();
     for _ in 0..5 {
@@ -381,13 +376,9 @@ fn large_results_reach_the_client() {
     };
     use interfaces::strawberry_interfaces::msg::MappedBerry;
     use node_runtime::{ActionClient, ActionEvent};
-    let mut server_node =
-        Node::<node_runtime::NoParams>::in_domain("big_server", Vec::<String>::new(), domain())
-            .unwrap();
+    let mut server_node = plain_node("big_server");
     let mut server = server_node.action_server::<InspectRow>("/big").unwrap();
-    let mut client_node =
-        Node::<node_runtime::NoParams>::in_domain("big_client", Vec::<String>::new(), domain())
-            .unwrap();
+    let mut client_node = plain_node("big_client");
     let mut client = ActionClient::<InspectRow>::new(&mut client_node, "/big").unwrap();
     for berries in [2usize, 24, 200] {
         let id = client.send_goal(InspectRow_Goal::default()).unwrap();
