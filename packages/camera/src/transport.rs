@@ -9,7 +9,7 @@
 //! lost) or after a grace period with no raw frame at all.
 
 use std::collections::VecDeque;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use interfaces::sensor_msgs::msg::{CompressedImage, Image};
 use interfaces::std_msgs::msg::Header;
@@ -26,7 +26,8 @@ const PENDING: usize = 30;
 pub struct CaptureMerge {
     grace: Duration,
     delivered: VecDeque<i64>,
-    pending: VecDeque<(i64, Instant, CompressedImage)>,
+    /// (stamp, arrival on the caller's clock, copy).
+    pending: VecDeque<(i64, Duration, CompressedImage)>,
     newest_raw: Option<i64>,
     /// Frames delivered from each transport.
     pub raw: u64,
@@ -79,7 +80,9 @@ impl CaptureMerge {
     }
 
     /// A compressed copy, kept until [`CaptureMerge::due`] decides its raw frame is lost.
-    pub fn compressed(&mut self, msg: CompressedImage, now: Instant) {
+    /// `now` is the caller's clock as time since any fixed origin (monotonic, or a node's
+    /// clock: the merge never reads a clock itself).
+    pub fn compressed(&mut self, msg: CompressedImage, now: Duration) {
         let stamp = stamp_ns(&msg.header);
         if self.delivered.contains(&stamp) || self.pending.iter().any(|(s, _, _)| *s == stamp) {
             return;
@@ -92,12 +95,12 @@ impl CaptureMerge {
 
     /// The decoded copies of the captures whose raw frame is lost by `now`, oldest first; a
     /// copy that does not decode is an error.
-    pub fn due(&mut self, now: Instant) -> Vec<Result<Image, ImageError>> {
+    pub fn due(&mut self, now: Duration) -> Vec<Result<Image, ImageError>> {
         let mut out = Vec::new();
         let mut keep = VecDeque::new();
         while let Some((stamp, arrived, msg)) = self.pending.pop_front() {
             let overtaken = self.newest_raw.is_some_and(|n| n > stamp);
-            if !(overtaken || now.duration_since(arrived) >= self.grace) {
+            if !(overtaken || now.saturating_sub(arrived) >= self.grace) {
                 keep.push_back((stamp, arrived, msg));
                 continue;
             }
@@ -134,7 +137,7 @@ mod tests {
 
     #[test]
     fn the_raw_frame_wins_even_when_its_copy_comes_first() {
-        let t0 = Instant::now();
+        let t0 = Duration::from_secs(1_000);
         let mut merge = CaptureMerge::new(Duration::from_millis(100));
         merge.compressed(compressed_jpeg(&colour(1), 90).unwrap(), t0);
         assert!(
@@ -151,7 +154,7 @@ mod tests {
 
     #[test]
     fn a_lost_raw_frame_is_replaced_by_its_decoded_copy() {
-        let t0 = Instant::now();
+        let t0 = Duration::from_secs(1_000);
         let mut merge = CaptureMerge::new(Duration::from_millis(100));
         // Capture 2's raw frame is lost; capture 3's raw frame proves it.
         merge.compressed(compressed_jpeg(&colour(2), 90).unwrap(), t0);
@@ -174,7 +177,7 @@ mod tests {
 
     #[test]
     fn a_corrupt_copy_is_an_error_and_delivered_nothing() {
-        let t0 = Instant::now();
+        let t0 = Duration::from_secs(1_000);
         let mut merge = CaptureMerge::new(Duration::ZERO);
         let mut bad = compressed_jpeg(&colour(5), 90).unwrap();
         bad.data.truncate(10);

@@ -24,6 +24,7 @@ pub struct ImageStream {
     copy: Option<Subscription<CompressedImage>>,
     merge: CaptureMerge,
     what: &'static str,
+    started: std::time::Instant,
 }
 
 impl ImageStream {
@@ -54,6 +55,7 @@ impl ImageStream {
             copy,
             merge: CaptureMerge::default(),
             what,
+            started: std::time::Instant::now(),
         })
     }
 
@@ -92,7 +94,7 @@ impl ImageStream {
         let Some(copy) = &self.copy else {
             return out;
         };
-        let now = std::time::Instant::now();
+        let now = self.started.elapsed();
         loop {
             match copy.take() {
                 Ok(Some((m, _))) => self.merge.compressed(m, now),
