@@ -7,13 +7,18 @@
 //! - `/rosout` plus `tracing` to stderr ([`logging`]);
 //! - the QoS table ([`qos`]); services and actions that answer rmw_cyclonedds and
 //!   rmw_fastrtps clients alike ([`service`], [`action`]); clean SIGINT / SIGTERM shutdown;
-//! - errors in a running loop counted and logged, never fatal ([`transient`]).
+//! - errors in a running loop counted and logged, never fatal ([`transient`]);
+//! - components, a node's logic without the middleware ([`component`]), and their two
+//!   drivers: over DDS ([`executor`]) and in-process on a mock clock ([`harness`]).
 
 pub mod action;
 pub mod action_client;
 pub mod args;
 pub mod clock;
+pub mod component;
 pub mod domain_lease;
+pub mod executor;
+pub mod harness;
 pub mod image_transport;
 pub mod logging;
 mod node;
@@ -28,6 +33,9 @@ pub use action::{ActionEvent, ActionServer, GoalId};
 pub use action_client::{ActionClient, CancelError, ClientTiming, GoalState};
 pub use args::RosArgs;
 pub use clock::Clock;
+pub use component::{Component, Context, Output, Ports};
+pub use executor::Executor;
+pub use harness::{Fed, Harness, TopicMessage};
 pub use node::{Node, rate_sleep, request_shutdown, shutdown_requested};
 pub use params::{NodeParams, Parameters};
 pub use qos::QosClass;

@@ -2,7 +2,7 @@
 //! and remaps, parameters and their services, clock, `/rosout`, and shutdown on SIGINT/SIGTERM.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Once};
+use std::sync::{Arc, Mutex, Once};
 use std::time::Duration;
 
 use interfaces::action_msgs::msg::GoalStatusArray;
@@ -44,6 +44,8 @@ pub struct Node<P: NodeParams> {
     clock: Clock,
     args: Vec<String>,
     background_running: Arc<AtomicBool>,
+    /// Served on the background thread until a driver takes them to its own thread.
+    param_services: Arc<Mutex<Option<ParamServices<P>>>>,
 }
 
 impl<P: NodeParams> Node<P> {
@@ -145,6 +147,7 @@ impl<P: NodeParams> Node<P> {
             clock,
             args: rest,
             background_running: Arc::new(AtomicBool::new(true)),
+            param_services: Arc::new(Mutex::new(None)),
         };
         if !ros_args.disable_rosout {
             let rosout = node.publisher::<Log>("/rosout", QosClass::Rosout)?;
@@ -168,13 +171,15 @@ impl<P: NodeParams> Node<P> {
         let events =
             self.publisher::<ParameterEvent>("/parameter_events", QosClass::ParameterEvents)?;
         let fqn = self.fully_qualified_name();
-        let mut services = ParamServices::new(
+        let services = ParamServices::new(
             &mut self.ros_node,
             &fqn,
             self.params.clone(),
             self.clock.clone(),
             events,
         )?;
+        *lock(&self.param_services) = Some(services);
+        let services = Arc::clone(&self.param_services);
         let clock_sub = self.subscription::<ClockMsg>("/clock", QosClass::Clock)?;
         let clock = self.clock.clone();
         let params = self.params.clone();
@@ -183,7 +188,7 @@ impl<P: NodeParams> Node<P> {
             .name("ros-params-clock".into())
             .spawn(move || {
                 while running.load(Ordering::Relaxed) {
-                    let mut busy = services.poll() > 0;
+                    let mut busy = lock(&services).as_mut().is_some_and(|s| s.poll() > 0);
                     clock.set_use_sim_time(params.use_sim_time());
                     while let Ok(Some((msg, _))) = clock_sub.take() {
                         clock.on_clock(&msg.clock);
@@ -221,6 +226,13 @@ impl<P: NodeParams> Node<P> {
 
     pub fn params(&self) -> &Parameters<P> {
         &self.params
+    }
+
+    /// The parameter services, taken off the background thread: the caller polls them on
+    /// its own thread from now on (a driver that must hand every set to its component
+    /// before the reply). `None` once taken.
+    pub fn take_param_services(&mut self) -> Option<ParamServices<P>> {
+        lock(&self.param_services).take()
     }
 
     pub fn clock(&self) -> &Clock {
@@ -343,6 +355,32 @@ impl<P: NodeParams> Drop for Node<P> {
     fn drop(&mut self) {
         self.background_running.store(false, Ordering::Relaxed);
         logging::quiet_dds_teardown();
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+impl<P: NodeParams> crate::component::Endpoints for Node<P> {
+    fn with_topic(
+        &mut self,
+        resolved: &str,
+        qos: QosClass,
+        dds_type: &'static str,
+        make: &mut dyn FnMut(&mut ros2_client::Node, &rustdds::Topic) -> Result<(), RuntimeError>,
+    ) -> Result<(), RuntimeError> {
+        let topic = self
+            .context
+            .domain_participant()
+            .create_topic(
+                format!("rt{resolved}"),
+                dds_type.to_owned(),
+                &qos.policies(),
+                TopicKind::NoKey,
+            )
+            .map_err(|e| RuntimeError::Dds(format!("topic {resolved}: {e}")))?;
+        make(&mut self.ros_node, &topic)
     }
 }
 

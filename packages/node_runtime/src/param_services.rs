@@ -58,6 +58,13 @@ impl<P: NodeParams> ParamServices<P> {
 
     /// Answer every waiting request; returns how many were served.
     pub fn poll(&mut self) -> usize {
+        self.poll_with(&mut |_| Ok(()))
+    }
+
+    /// As [`Self::poll`], with every set (after `P::validate`) first offered to `accept`,
+    /// which may refuse it with a reason: a component takes the new values before the
+    /// reply says they were set.
+    pub fn poll_with(&mut self, accept: &mut dyn FnMut(&P) -> Result<(), String>) -> usize {
         let mut served = 0;
         while let Some((id, request)) = self.get.try_recv() {
             let values = request
@@ -77,13 +84,13 @@ impl<P: NodeParams> ParamServices<P> {
             let results = request
                 .parameters
                 .iter()
-                .map(|p| self.set_parameters(std::slice::from_ref(p)))
+                .map(|p| self.set_parameters(std::slice::from_ref(p), accept))
                 .collect();
             let _ = self.set.reply(&id, &SetParameters_Response { results });
             served += 1;
         }
         while let Some((id, request)) = self.set_atomically.try_recv() {
-            let result = self.set_parameters(&request.parameters);
+            let result = self.set_parameters(&request.parameters, accept);
             let _ = self
                 .set_atomically
                 .reply(&id, &SetParametersAtomically_Response { result });
@@ -128,7 +135,11 @@ impl<P: NodeParams> ParamServices<P> {
         served
     }
 
-    fn set_parameters(&self, parameters: &[Parameter]) -> SetParametersResult {
+    fn set_parameters(
+        &self,
+        parameters: &[Parameter],
+        accept: &mut dyn FnMut(&P) -> Result<(), String>,
+    ) -> SetParametersResult {
         let mut values = Vec::new();
         for p in parameters {
             match from_parameter_value(&p.value) {
@@ -141,7 +152,7 @@ impl<P: NodeParams> ParamServices<P> {
                 }
             }
         }
-        match self.params.set_all(&values) {
+        match self.params.set_all_accepted(&values, accept) {
             Ok(()) => {
                 tracing::info!(
                     "parameters set: {}",

@@ -312,6 +312,16 @@ impl<P: NodeParams> Parameters<P> {
 
     /// Set several parameters at once: all are applied or none.
     pub fn set_all(&self, values: &[(String, Value)]) -> Result<(), String> {
+        self.set_all_accepted(values, &mut |_| Ok(()))
+    }
+
+    /// As [`Self::set_all`], the new values offered to `accept` after validation and
+    /// committed only if it takes them.
+    pub fn set_all_accepted(
+        &self,
+        values: &[(String, Value)],
+        accept: &mut dyn FnMut(&P) -> Result<(), String>,
+    ) -> Result<(), String> {
         let mut state = self.lock();
         let mut flat = state.flat.clone();
         for (name, value) in values {
@@ -324,6 +334,7 @@ impl<P: NodeParams> Parameters<P> {
             flat.insert(name.clone(), coerce(name, declared, value.clone())?);
         }
         let (typed, use_sim_time) = Self::build(&flat)?;
+        accept(&typed)?;
         state.flat = flat;
         state.typed = typed;
         state.use_sim_time = use_sim_time;

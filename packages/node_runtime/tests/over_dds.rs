@@ -412,3 +412,108 @@ fn large_results_reach_the_client() {
         assert!(done, "{berries}-berry result not received");
     }
 }
+
+/// Multiplies each number by its live `gain`; refuses a gain of 13 itself (beyond what
+/// `validate` checks), to show that a set reaches the component before the reply.
+struct Scaler {
+    ports: node_runtime::Ports<interfaces::std_msgs::msg::String>,
+    out: node_runtime::Output<interfaces::std_msgs::msg::String>,
+    gain: f64,
+}
+
+impl node_runtime::Component for Scaler {
+    type Params = Params;
+    type Input = interfaces::std_msgs::msg::String;
+    fn ports(&self) -> &node_runtime::Ports<Self::Input> {
+        &self.ports
+    }
+    fn on_input(&mut self, input: Self::Input, ctx: &mut node_runtime::Context<'_>) {
+        let x: f64 = input.data.parse().unwrap_or(f64::NAN);
+        let data = format!("{}", x * self.gain);
+        ctx.publish(self.out, interfaces::std_msgs::msg::String { data });
+    }
+    fn on_params(&mut self, params: &Params) -> Result<(), String> {
+        if params.rate_hz == 13.0 {
+            return Err("13 is refused by the component".into());
+        }
+        self.gain = params.rate_hz;
+        Ok(())
+    }
+}
+
+#[test]
+fn a_component_over_dds_takes_inputs_and_sets_before_the_reply() {
+    use interfaces::std_msgs::msg::String as RosString;
+    let node = Node::<Params>::in_domain(
+        "scaler",
+        ["--ros-args", "-r", "/numbers:=/remapped_numbers"],
+        domain(),
+    )
+    .unwrap();
+    let mut ports = node_runtime::Ports::default();
+    ports.input("/numbers", QosClass::Reliable, |m: RosString| m);
+    let out = ports.output("/scaled", QosClass::Reliable);
+    let gain = node.params().get().rate_hz;
+    let mut executor = node_runtime::Executor::new(node, Scaler { ports, out, gain }).unwrap();
+
+    let mut peer = plain_node("scaler_peer");
+    let numbers = peer
+        .publisher::<RosString>("/remapped_numbers", QosClass::Reliable)
+        .unwrap();
+    let scaled = peer
+        .subscription::<RosString>("/scaled", QosClass::Reliable)
+        .unwrap();
+    // Until discovery matched both ways, resend; the answer is gain x 2.
+    let answer = |executor: &mut node_runtime::Executor<Scaler>, want: &str| {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let mut last_send: Option<Instant> = None;
+        while Instant::now() < deadline {
+            if last_send.is_none_or(|t| t.elapsed() > Duration::from_millis(300)) {
+                numbers.publish(RosString { data: "2".into() }).unwrap();
+                last_send = Some(Instant::now());
+            }
+            executor.spin_once();
+            while let Ok(Some((m, _))) = scaled.take() {
+                if m.data == want {
+                    return;
+                }
+            }
+        }
+        panic!("no {want} on /scaled within 20 s");
+    };
+    answer(&mut executor, "20");
+
+    let set = client::<SetParameters_Request, SetParameters_Response>(
+        &mut peer,
+        ServiceMapping::Enhanced,
+        "/scaler/set_parameters",
+        ("rcl_interfaces", "SetParameters"),
+    );
+    let gain = |v: f64| SetParameters_Request {
+        parameters: vec![Parameter {
+            name: "rate_hz".into(),
+            value: ParameterValue {
+                r#type: 3,
+                double_value: v,
+                ..Default::default()
+            },
+        }],
+    };
+    let refused = call(&set, gain(13.0), &mut || executor.spin_once());
+    assert!(!refused.results[0].successful);
+    assert!(
+        refused.results[0]
+            .reason
+            .contains("refused by the component")
+    );
+    assert_eq!(
+        executor.node().params().get().rate_hz,
+        10.0,
+        "nothing changed"
+    );
+    let taken = call(&set, gain(3.0), &mut || executor.spin_once());
+    assert!(taken.results[0].successful);
+    // The component took the gain before the reply: the very next input is scaled by it.
+    assert_eq!(executor.component().gain, 3.0);
+    answer(&mut executor, "6");
+}

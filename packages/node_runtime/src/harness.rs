@@ -1,0 +1,325 @@
+//! The in-process driver of a [`Component`]: serialized messages (a bag's, or another
+//! component's outputs) fed in time order on a mock clock, every output captured as the CDR
+//! bytes DDS would carry. No DDS, no threads, no wall clock: the same inputs give the same
+//! bytes, so replay regression tests compare outputs exactly.
+
+use std::path::Path;
+
+use interfaces::RosMessage;
+
+use crate::component::{Component, Context, Emitted};
+use crate::params::NodeParams;
+
+/// One serialized message on a topic at a time: an input fed or an output captured.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TopicMessage {
+    pub topic: String,
+    pub type_name: String,
+    /// Log time for inputs, the mock clock's time of publication for outputs (ns).
+    pub time_ns: i64,
+    /// CDR with its 4-byte encapsulation header.
+    pub cdr: Vec<u8>,
+}
+
+/// What became of a fed message.
+#[derive(Debug)]
+pub enum Fed {
+    Taken,
+    /// The component has no input on this topic.
+    NotAnInput,
+    Undecodable(interfaces::cdr::CdrError),
+}
+
+pub struct Harness<C: Component> {
+    component: C,
+    now_ns: i64,
+    next_tick_ns: Option<i64>,
+    emitted: Vec<Emitted>,
+    captured: Vec<TopicMessage>,
+    /// Outputs that did not serialize as their port's type (a component bug).
+    pub unencodable: u64,
+}
+
+impl<C: Component> Harness<C> {
+    /// The component on a mock clock that starts at `start_ns`.
+    pub fn new(component: C, start_ns: i64) -> Self {
+        let next_tick_ns = component
+            .tick_period()
+            .map(|p| start_ns + p.as_nanos() as i64);
+        Harness {
+            component,
+            now_ns: start_ns,
+            next_tick_ns,
+            emitted: Vec::new(),
+            captured: Vec::new(),
+            unencodable: 0,
+        }
+    }
+
+    pub fn component(&self) -> &C {
+        &self.component
+    }
+
+    pub fn component_mut(&mut self) -> &mut C {
+        &mut self.component
+    }
+
+    pub fn now_ns(&self) -> i64 {
+        self.now_ns
+    }
+
+    /// Moves the mock clock to `time_ns` (never back), running the ticks due on the way.
+    pub fn advance_to(&mut self, time_ns: i64) {
+        while let Some(tick) = self.next_tick_ns.filter(|t| *t <= time_ns) {
+            self.now_ns = self.now_ns.max(tick);
+            self.component
+                .on_tick(&mut Context::new(self.now_ns, &mut self.emitted));
+            self.capture();
+            self.next_tick_ns = self
+                .component
+                .tick_period()
+                .map(|p| tick + (p.as_nanos() as i64).max(1));
+        }
+        self.now_ns = self.now_ns.max(time_ns);
+    }
+
+    /// One message at `time_ns`: the clock moves there, the component takes it as one batch
+    /// ([`Component::on_input`] then [`Component::on_step`]).
+    pub fn feed(&mut self, topic: &str, time_ns: i64, cdr: &[u8]) -> Fed {
+        self.advance_to(time_ns);
+        let input = match self.component.ports().decode(topic, cdr) {
+            None => return Fed::NotAnInput,
+            Some(Err(e)) => return Fed::Undecodable(e),
+            Some(Ok(input)) => input,
+        };
+        let mut ctx = Context::new(self.now_ns, &mut self.emitted);
+        self.component.on_input(input, &mut ctx);
+        self.component.on_step(&mut ctx);
+        self.capture();
+        Fed::Taken
+    }
+
+    /// [`Self::feed`] of a typed message.
+    pub fn feed_message<T: RosMessage>(&mut self, topic: &str, time_ns: i64, message: &T) -> Fed {
+        match interfaces::cdr::to_vec(message) {
+            Ok(cdr) => self.feed(topic, time_ns, &cdr),
+            Err(e) => Fed::Undecodable(e),
+        }
+    }
+
+    /// Feeds every message in order; returns how many the component took.
+    pub fn play<'a>(&mut self, messages: impl IntoIterator<Item = &'a TopicMessage>) -> usize {
+        let mut taken = 0;
+        for m in messages {
+            match self.feed(&m.topic, m.time_ns, &m.cdr) {
+                Fed::Taken => taken += 1,
+                Fed::NotAnInput => {}
+                Fed::Undecodable(e) => tracing::warn!("{} at {}: {e}", m.topic, m.time_ns),
+            }
+        }
+        taken
+    }
+
+    /// A parameter set as the executor makes it: validated, then offered to the component.
+    pub fn set_params(&mut self, params: &C::Params) -> Result<(), String> {
+        params.validate()?;
+        self.component.on_params(params)
+    }
+
+    /// Everything published so far (and forgets it).
+    pub fn take_outputs(&mut self) -> Vec<TopicMessage> {
+        std::mem::take(&mut self.captured)
+    }
+
+    fn capture(&mut self) {
+        let outputs = self.component.ports().outputs();
+        for e in self.emitted.drain(..) {
+            let port = &outputs[e.output];
+            match port.encode(e.message.as_ref()) {
+                Some(cdr) => self.captured.push(TopicMessage {
+                    topic: port.topic.clone(),
+                    type_name: port.type_name.to_owned(),
+                    time_ns: self.now_ns,
+                    cdr,
+                }),
+                None => self.unencodable += 1,
+            }
+        }
+    }
+}
+
+/// Every message of a bag (directory or `.mcap`), in log-time order.
+pub fn read_bag(path: &Path) -> Result<Vec<TopicMessage>, bag::BagError> {
+    let reader = bag::BagReader::open(path)?;
+    let mut out = Vec::new();
+    for m in reader.messages(&bag::ReadFilter::default())? {
+        let m = m?;
+        out.push(TopicMessage {
+            topic: m.topic.to_string(),
+            type_name: m.type_name.to_string(),
+            time_ns: m.log_time as i64,
+            cdr: m.data,
+        });
+    }
+    out.sort_by_key(|m| m.time_ns);
+    Ok(out)
+}
+
+/// Two time-ordered streams as one, `first`'s message before `second`'s at equal times (a
+/// component's outputs after the inputs that caused them).
+pub fn merge(first: &[TopicMessage], second: &[TopicMessage]) -> Vec<TopicMessage> {
+    let mut out: Vec<TopicMessage> = first.iter().chain(second).cloned().collect();
+    out.sort_by_key(|m| m.time_ns);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use std::time::Duration;
+
+    use interfaces::std_msgs::msg::String as RosString;
+    use serde::{Deserialize, Serialize};
+
+    use super::*;
+    use crate::QosClass;
+    use crate::component::{Output, Ports};
+
+    #[derive(Debug, Clone, Default, Serialize, Deserialize)]
+    struct Params {
+        prefix: String,
+    }
+    impl NodeParams for Params {
+        fn validate(&self) -> Result<(), String> {
+            if self.prefix.len() > 8 {
+                return Err("prefix: at most 8 characters".into());
+            }
+            Ok(())
+        }
+    }
+
+    /// Echoes each input with its prefix, counts batches, and says "tick" every 100 ms.
+    struct Echo {
+        ports: Ports<RosString>,
+        out: Output<RosString>,
+        prefix: String,
+        steps: usize,
+    }
+
+    impl Echo {
+        fn new() -> Echo {
+            let mut ports = Ports::default();
+            ports.input("/in", QosClass::Reliable, |m: RosString| m);
+            let out = ports.output("/out", QosClass::Reliable);
+            Echo {
+                ports,
+                out,
+                prefix: String::new(),
+                steps: 0,
+            }
+        }
+    }
+
+    impl Component for Echo {
+        type Params = Params;
+        type Input = RosString;
+        fn ports(&self) -> &Ports<RosString> {
+            &self.ports
+        }
+        fn on_input(&mut self, input: RosString, ctx: &mut Context<'_>) {
+            let data = format!("{}{}@{}", self.prefix, input.data, ctx.now_ns());
+            ctx.publish(self.out, RosString { data });
+        }
+        fn on_step(&mut self, _ctx: &mut Context<'_>) {
+            self.steps += 1;
+        }
+        fn tick_period(&self) -> Option<Duration> {
+            Some(Duration::from_millis(100))
+        }
+        fn on_tick(&mut self, ctx: &mut Context<'_>) {
+            ctx.publish(
+                self.out,
+                RosString {
+                    data: format!("tick@{}", ctx.now_ns()),
+                },
+            );
+        }
+        fn on_params(&mut self, params: &Params) -> Result<(), String> {
+            if params.prefix == "no" {
+                return Err("the component refuses 'no'".into());
+            }
+            self.prefix = params.prefix.clone();
+            Ok(())
+        }
+    }
+
+    fn text(m: &TopicMessage) -> String {
+        interfaces::cdr::from_bytes::<RosString>(&m.cdr)
+            .unwrap()
+            .data
+    }
+
+    #[test]
+    fn inputs_ticks_and_parameters_on_the_mock_clock() {
+        let mut h = Harness::new(Echo::new(), 1_000);
+        let msg = |s: &str| RosString { data: s.into() };
+        assert!(matches!(
+            h.feed_message("/in", 50_000_000, &msg("a")),
+            Fed::Taken
+        ));
+        assert!(matches!(
+            h.feed_message("/other", 60_000_000, &msg("x")),
+            Fed::NotAnInput
+        ));
+        assert!(matches!(
+            h.feed("/in", 70_000_000, &[0, 1, 0, 0, 9]),
+            Fed::Undecodable(_)
+        ));
+        assert!(
+            h.set_params(&Params {
+                prefix: "toolongprefix".into()
+            })
+            .is_err()
+        );
+        assert!(
+            h.set_params(&Params {
+                prefix: "no".into()
+            })
+            .is_err()
+        );
+        h.set_params(&Params { prefix: ">".into() }).unwrap();
+        // Ticks due before the input at 250 ms run first, at their own times.
+        h.feed_message("/in", 250_000_000, &msg("b"));
+        let out = h.take_outputs();
+        let texts: Vec<String> = out.iter().map(text).collect();
+        assert_eq!(
+            texts,
+            [
+                "a@50000000",
+                "tick@100001000",
+                "tick@200001000",
+                ">b@250000000"
+            ]
+        );
+        assert_eq!(out[3].time_ns, 250_000_000);
+        assert_eq!(out[3].topic, "/out");
+        assert_eq!(out[3].type_name, "std_msgs/msg/String");
+        assert_eq!(h.component().steps, 2, "one step per message taken");
+        assert!(h.take_outputs().is_empty());
+    }
+
+    #[test]
+    fn merged_streams_put_outputs_after_their_inputs() {
+        let m = |topic: &str, t: i64| TopicMessage {
+            topic: topic.into(),
+            type_name: String::new(),
+            time_ns: t,
+            cdr: vec![],
+        };
+        let merged = merge(&[m("in", 1), m("in", 2)], &[m("out", 1), m("out", 3)]);
+        let order: Vec<(&str, i64)> = merged
+            .iter()
+            .map(|x| (x.topic.as_str(), x.time_ns))
+            .collect();
+        assert_eq!(order, [("in", 1), ("out", 1), ("in", 2), ("out", 3)]);
+    }
+}
