@@ -5,6 +5,8 @@
 //! parts of the berry the mask missed. The pixel is lifted with the mean of the 4 × 4 depth
 //! window (restricted to the berry's mask when the window touches it) through camera_info.
 
+pub mod node;
+
 use std::path::Path;
 
 use camera::Intrinsics;
