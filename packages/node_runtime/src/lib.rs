@@ -22,6 +22,7 @@ pub mod harness;
 pub mod image_transport;
 pub mod logging;
 mod node;
+pub mod param_client;
 pub mod param_services;
 pub mod params;
 pub mod qos;
