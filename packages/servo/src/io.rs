@@ -3,7 +3,7 @@
 
 use std::cell::RefCell;
 use std::rc::Rc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use interfaces::control_msgs::action::FollowJointTrajectory;
 use interfaces::geometry_msgs::msg::PoseStamped;
@@ -26,7 +26,8 @@ use servoing::{Observation, ServoError, View};
 
 use crate::Params;
 
-/// Timing parameters of moves and observations.
+/// Timing parameters of moves and observations, read from the live parameters at each
+/// move and observation (a set applies from the next one).
 #[derive(Debug, Clone, Copy)]
 pub struct Timing {
     pub settle: f64,
@@ -34,6 +35,21 @@ pub struct Timing {
     pub speed_fraction: f64,
     pub move_timeout: f64,
 }
+
+impl Timing {
+    pub fn of(params: &Params) -> Timing {
+        Timing {
+            settle: params.settle_time,
+            observe_timeout: params.observe_timeout,
+            speed_fraction: params.speed_fraction,
+            move_timeout: params.move_timeout,
+        }
+    }
+}
+
+/// A time on the node's clock (wall, or `/clock` with `use_sim_time`), ns: every timeout
+/// and settling wait runs on it, so a paused or slowed simulation pauses them too.
+type ClockNs = i64;
 
 /// A berry as perception reports it.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,7 +63,6 @@ pub struct Target {
 pub struct Io {
     node: Node<Params>,
     kin: Kinematics,
-    timing: Timing,
     inspect: ActionServer<Inspect>,
     current: Option<GoalId>,
     /// The running goal must stop (cancel or preemption).
@@ -56,23 +71,22 @@ pub struct Io {
     queued: Option<(GoalId, Inspect_Goal)>,
     arm: ActionClient<FollowJointTrajectory>,
     regions: Subscription<WidestRegionArray>,
-    regions_latest: Option<(Instant, WidestRegionArray)>,
+    regions_latest: Option<(ClockNs, WidestRegionArray)>,
     /// Only to tell, when no widest regions come, whether the detector went silent too.
     detections: Subscription<StrawberryDetectionArray>,
-    detections_at: Option<Instant>,
+    detections_at: Option<ClockNs>,
     joints: Subscription<JointState>,
     q: Option<ArmJoints>,
     image: ImageStream,
-    image_latest: Option<(Instant, Image)>,
+    image_latest: Option<(ClockNs, Image)>,
     depth: ImageStream,
     /// The last few aligned depth frames, to pair with the colour frame by stamp.
     depth_recent: std::collections::VecDeque<Image>,
     info: Subscription<CameraInfo>,
     info_latest: Option<CameraInfo>,
     reading: Subscription<SpectrometerReading>,
-    reading_latest: Option<(Instant, SpectrometerReading)>,
+    reading_latest: Option<(ClockNs, SpectrometerReading)>,
     bad_messages: u64,
-    rho: f64,
 }
 
 /// `image` decoded, if it decodes and `usable` accepts its encoding; otherwise a warning that
@@ -99,15 +113,8 @@ fn decode_for_view(
 /// Depth frames kept for pairing with the colour frame (a few at 30 Hz).
 const DEPTH_FRAMES_KEPT: usize = 4;
 
-fn wait(seconds: f64) -> Duration {
-    Duration::from_secs_f64(seconds.max(0.0))
-}
-
-/// "3.2 s ago", or `otherwise` when it never happened.
-fn since(at: Option<Instant>, otherwise: &str) -> String {
-    at.map_or(otherwise.to_string(), |at| {
-        format!("{:.1} s ago", at.elapsed().as_secs_f64())
-    })
+fn wait(seconds: f64) -> ClockNs {
+    (seconds.max(0.0) * 1e9) as ClockNs
 }
 
 /// The valid berries of a widest-region set in base_link.
@@ -139,7 +146,6 @@ impl Io {
     pub fn new(
         mut node: Node<Params>,
         kin: Kinematics,
-        timing: Timing,
     ) -> Result<Self, node_runtime::RuntimeError> {
         let inspect = node.action_server::<Inspect>("/inspect")?;
         let arm = ActionClient::<FollowJointTrajectory>::new(
@@ -158,11 +164,9 @@ impl Io {
         )?;
         let info = node.subscription("/camera/camera/color/camera_info", QosClass::Reliable)?;
         let reading = node.subscription("/spectrometer/reading", QosClass::Reliable)?;
-        let rho = node.params().get().rho;
         Ok(Io {
             node,
             kin,
-            timing,
             inspect,
             current: None,
             stop: false,
@@ -184,7 +188,6 @@ impl Io {
             reading,
             reading_latest: None,
             bad_messages: 0,
-            rho,
         })
     }
 
@@ -194,6 +197,22 @@ impl Io {
 
     pub fn now(&self) -> interfaces::builtin_interfaces::msg::Time {
         self.node.now()
+    }
+
+    /// The node's clock, ns.
+    fn clock_ns(&self) -> ClockNs {
+        node_runtime::clock::to_nanos(&self.node.now())
+    }
+
+    /// "3.2 s ago", or `otherwise` when it never happened.
+    fn since(&self, at: Option<ClockNs>, otherwise: &str) -> String {
+        at.map_or(otherwise.to_string(), |at| {
+            format!("{:.1} s ago", (self.clock_ns() - at) as f64 * 1e-9)
+        })
+    }
+
+    fn timing(&self) -> Timing {
+        Timing::of(&self.node.params().get())
     }
 
     pub fn params(&self) -> Params {
@@ -209,14 +228,14 @@ impl Io {
     pub fn pump(&mut self) {
         loop {
             match self.regions.take() {
-                Ok(Some((m, _))) => self.regions_latest = Some((Instant::now(), m)),
+                Ok(Some((m, _))) => self.regions_latest = Some((self.clock_ns(), m)),
                 Ok(None) => break,
                 Err(e) => self.bad("widest regions", e),
             }
         }
         loop {
             match self.detections.take() {
-                Ok(Some(_)) => self.detections_at = Some(Instant::now()),
+                Ok(Some(_)) => self.detections_at = Some(self.clock_ns()),
                 Ok(None) => break,
                 Err(e) => self.bad("detections", e),
             }
@@ -250,7 +269,7 @@ impl Io {
             .into_iter()
             .max_by_key(|m| (m.header.stamp.sec, m.header.stamp.nanosec))
         {
-            self.image_latest = Some((Instant::now(), m));
+            self.image_latest = Some((self.clock_ns(), m));
         }
         for m in depths {
             if self.depth_recent.len() == DEPTH_FRAMES_KEPT {
@@ -267,7 +286,7 @@ impl Io {
         }
         loop {
             match self.reading.take() {
-                Ok(Some((m, _))) => self.reading_latest = Some((Instant::now(), m)),
+                Ok(Some((m, _))) => self.reading_latest = Some((self.clock_ns(), m)),
                 Ok(None) => break,
                 Err(e) => self.bad("spectrometer reading", e),
             }
@@ -388,8 +407,8 @@ impl Io {
 
     /// Wait `seconds`, serving requests; false when a stop came.
     fn idle(&mut self, seconds: f64) -> bool {
-        let until = Instant::now() + wait(seconds);
-        while Instant::now() < until {
+        let until = self.clock_ns() + wait(seconds);
+        while self.clock_ns() < until {
             self.pump();
             if self.stop {
                 return false;
@@ -405,9 +424,9 @@ impl Io {
         settle: f64,
         timeout: f64,
     ) -> Result<SpectrometerReading, String> {
-        let after = Instant::now() + wait(settle);
+        let after = self.clock_ns() + wait(settle);
         let until = after + wait(timeout);
-        while Instant::now() < until {
+        while self.clock_ns() < until {
             self.pump();
             if let Some((at, r)) = &self.reading_latest
                 && *at >= after
@@ -418,7 +437,7 @@ impl Io {
         }
         Err(format!(
             "spectrometer: no /spectrometer/reading within {timeout} s after the move (last {})",
-            since(self.reading_latest.as_ref().map(|(at, _)| *at), "never")
+            self.since(self.reading_latest.as_ref().map(|(at, _)| *at), "never")
         ))
     }
 
@@ -427,12 +446,12 @@ impl Io {
     /// lost frame must not end an inspection); after `timeout` the error names the input
     /// that went silent or the reason the sets were unusable.
     pub fn observe_now(&mut self, timeout: f64) -> Result<Vec<Target>, ServoError> {
-        let after = Instant::now();
+        let after = self.clock_ns();
         let until = after + wait(timeout);
         let mut seen = 0usize;
         let mut last_reason = String::new();
-        let mut last_counted: Option<Instant> = None;
-        while Instant::now() < until {
+        let mut last_counted: Option<ClockNs> = None;
+        while self.clock_ns() < until {
             self.pump();
             if let Some((at, m)) = &self.regions_latest
                 && *at >= after
@@ -461,7 +480,7 @@ impl Io {
         } else {
             format!(
                 "no /strawberry/detections within {timeout} s (detector silent; last {})",
-                since(self.detections_at, "never")
+                self.since(self.detections_at, "never")
             )
         };
         tracing::warn!("{why}");
@@ -471,7 +490,7 @@ impl Io {
     /// The model's view from the first colour image to arrive from now (a frame from before
     /// the move would show another place); the error names what is missing.
     fn view_now(&mut self, timeout: f64) -> Result<View, ServoError> {
-        let after = Instant::now();
+        let after = self.clock_ns();
         let until = after + wait(timeout);
         loop {
             self.pump();
@@ -482,10 +501,10 @@ impl Io {
             {
                 break;
             }
-            if Instant::now() >= until {
+            if self.clock_ns() >= until {
                 return Err(ServoError::Perception(format!(
                     "no colour image within {timeout} s (camera silent; last {})",
-                    since(self.image_latest.as_ref().map(|(at, _)| *at), "never")
+                    self.since(self.image_latest.as_ref().map(|(at, _)| *at), "never")
                 )));
             }
             std::thread::sleep(Duration::from_millis(5));
@@ -540,7 +559,7 @@ impl Io {
             (colour.width, colour.height),
             (info.k[2], info.k[5], info.k[4]),
             self.kin.projector_below_camera(),
-            self.rho,
+            self.node.params().get().rho,
         )
         .map_err(|e| tracing::warn!("no view for the model: {e}"))
         .ok()
@@ -554,19 +573,21 @@ impl Io {
             .q
             .ok_or_else(|| ServoError::Robot("no /joint_states from the arm".into()))?;
         let limits = self.kin.description().arm_velocity_limits();
-        let duration = trajectory::move_duration(&q0, q, &limits, self.timing.speed_fraction);
+        let timing = self.timing();
+        let duration = trajectory::move_duration(&q0, q, &limits, timing.speed_fraction);
         let goal = trajectory::point_to_point_goal(&ARM_JOINTS, q, duration);
         let id = self
             .arm
             .send_goal(goal)
             .map_err(|e| ServoError::Robot(e.to_string()))?;
-        let deadline = Instant::now() + wait(duration + self.timing.move_timeout);
+        let deadline = self.clock_ns() + wait(duration + timing.move_timeout);
         loop {
             self.pump();
             if self.stop {
                 let _ = self.arm.cancel(&id);
-                let until = Instant::now() + Duration::from_secs(5);
-                while Instant::now() < until && !self.arm.state(&id).is_none_or(|s| s.is_terminal())
+                let until = self.clock_ns() + wait(5.0);
+                while self.clock_ns() < until
+                    && !self.arm.state(&id).is_none_or(|s| s.is_terminal())
                 {
                     self.pump();
                     std::thread::sleep(Duration::from_millis(5));
@@ -601,17 +622,17 @@ impl Io {
                 }
                 _ => {}
             }
-            if Instant::now() > deadline {
+            if self.clock_ns() > deadline {
                 let _ = self.arm.cancel(&id);
                 return Err(ServoError::Robot(format!(
                     "the move did not finish within {:.1} s",
-                    duration + self.timing.move_timeout
+                    duration + timing.move_timeout
                 )));
             }
             std::thread::sleep(Duration::from_millis(5));
         }
         self.arm.forget(&id);
-        if !self.idle(self.timing.settle) {
+        if !self.idle(timing.settle) {
             return Err(ServoError::Cancelled);
         }
         Ok(())
@@ -674,7 +695,7 @@ impl servoing::Robot for RosRobot {
         if io.stop {
             return Err(ServoError::Cancelled);
         }
-        let timeout = io.timing.observe_timeout;
+        let timeout = io.timing().observe_timeout;
         let berries = io
             .observe_now(timeout)?
             .into_iter()
@@ -691,7 +712,7 @@ impl servoing::Robot for RosRobot {
         if io.stop {
             return Err(ServoError::Cancelled);
         }
-        let timeout = io.timing.observe_timeout;
+        let timeout = io.timing().observe_timeout;
         io.view_now(timeout)
     }
 }

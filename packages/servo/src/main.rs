@@ -29,7 +29,7 @@ use servoing::{
     Step,
 };
 
-use crate::io::{Io, RosRobot, Timing};
+use crate::io::{Io, RosRobot};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -47,7 +47,7 @@ pub struct Params {
     /// NGVS end pose: "own" (the thesis's rule: each pose's own prediction), "consensus"
     /// (mean prediction of every image on the way) or "confident" (the ensemble heads'
     /// lower confidence bound of the gain over the PBVS pose).
-    ngvs_selection: String,
+    ngvs_selection: NgvsSelection,
     /// GBS moves only when its best displacement beats staying by this predicted margin
     /// (-1: always move, as the thesis).
     gbs_min_gain: f64,
@@ -85,7 +85,7 @@ impl Default for Params {
             track_gate: p.gate,
             gradient_threshold: n.threshold,
             max_iterations: n.max_iterations as i64,
-            ngvs_selection: "own".into(),
+            ngvs_selection: NgvsSelection::Own,
             gbs_min_gain: GbsConfig::default().min_gain,
             gbs_confidence: GbsConfig::default().confidence,
             ngvs_confidence: n.confidence,
@@ -127,7 +127,6 @@ impl NodeParams for Params {
         if !self.settle_time.is_finite() || self.settle_time < 0.0 {
             return Err("settle_time must be >= 0".into());
         }
-        self.selection()?;
         self.gbs_config().validate().map_err(|e| e.to_string())?;
         self.ngvs_config(false)
             .validate()
@@ -141,17 +140,6 @@ impl NodeParams for Params {
 }
 
 impl Params {
-    fn selection(&self) -> Result<NgvsSelection, String> {
-        match self.ngvs_selection.as_str() {
-            "consensus" => Ok(NgvsSelection::Consensus),
-            "own" => Ok(NgvsSelection::Own),
-            "confident" => Ok(NgvsSelection::Confident),
-            other => Err(format!(
-                "ngvs_selection must be \"own\", \"consensus\" or \"confident\", got {other:?}"
-            )),
-        }
-    }
-
     fn gbs_config(&self) -> GbsConfig {
         GbsConfig {
             min_gain: self.gbs_min_gain,
@@ -172,7 +160,7 @@ impl Params {
     fn fits_model(&self, model: &OnnxAccuracyModel, for_gbs: bool) -> Result<(), String> {
         let gated = self.gbs_confidence > 0.0
             || self.ngvs_confidence > 0.0
-            || self.selection() == Ok(NgvsSelection::Confident);
+            || self.ngvs_selection == NgvsSelection::Confident;
         if gated && model.heads() == 0 {
             return Err(format!(
                 "it has no uncertainty output (ensemble 'heads'), and the gates are set (gbs_confidence {}, ngvs_confidence {}, ngvs_selection {:?}); use a v2 model or set them to 0 / \"own\"",
@@ -192,8 +180,7 @@ impl Params {
         NgvsConfig {
             max_iterations: self.max_iterations as usize,
             threshold: self.gradient_threshold,
-            // Checked by validate() on load and on every set.
-            selection: self.selection().unwrap_or(NgvsSelection::Own),
+            selection: self.ngvs_selection,
             confidence: self.ngvs_confidence,
             distance,
             ..NgvsConfig::default()
@@ -444,13 +431,7 @@ fn main() -> anyhow::Result<()> {
     }
     let kinematics =
         kinematics::Kinematics::load_default().context("loading the arm's kinematics")?;
-    let timing = Timing {
-        settle: params.settle_time,
-        observe_timeout: params.observe_timeout,
-        speed_fraction: params.speed_fraction,
-        move_timeout: params.move_timeout,
-    };
-    let io = Rc::new(RefCell::new(Io::new(node, kinematics, timing)?));
+    let io = Rc::new(RefCell::new(Io::new(node, kinematics)?));
     tracing::info!("servo up: /inspect ready");
     loop {
         let next = {

@@ -631,3 +631,136 @@ fn the_v2_model_refines_with_its_gates_and_in_3d() {
         ],
     );
 }
+
+/// `ros2 param set /servo name value` from the test's world node, asserting success.
+fn set_servo(world: &mut World, name: &str, value: serde_json::Value) {
+    let results = node_runtime::param_client::set_remote(
+        &mut world.node,
+        "/servo",
+        &[(name, value.clone())],
+        Duration::from_secs(20),
+        &mut || {},
+    )
+    .unwrap();
+    assert!(results[0].successful, "{name} := {value}: {results:?}");
+}
+
+/// One berry of `track`, timed (s) from the goal to its result.
+fn timed_goal(
+    world: &mut World,
+    client: &mut ActionClient<Inspect>,
+    track: i32,
+) -> (f64, i8, Inspect_Result) {
+    let goal = Inspect_Goal {
+        track_ids: vec![track],
+        ..pbvs_goal()
+    };
+    let started = Instant::now();
+    let (status, result) = run(world, client, goal, |_, _, _, _| true);
+    (started.elapsed().as_secs_f64(), status, result)
+}
+
+/// Every timing and PBVS parameter of the servo is live: a set between two goals changes
+/// what the next goal does (speed, settling, standoff, steps, timeouts), and `model_path`
+/// is refused as read-only.
+#[test]
+fn parameters_set_between_goals_change_the_next_goal() {
+    // Two berries far apart: every goal moves the arm across.
+    let mut world = World::new(vec![(1, [1.30, 0.10, 0.95]), (2, [1.28, -0.12, 0.92])]);
+    let _arm = Arm::start();
+    // Slow moves to start with, so that the speed shows against the fixed costs.
+    let _servo = spawn_servo_with(&["-p", "speed_fraction:=0.05"]);
+    let mut client = ActionClient::<Inspect>::new(&mut world.node, "/inspect").unwrap();
+    let (_, status, _) = timed_goal(&mut world, &mut client, 1);
+    assert_eq!(status, GoalStatus::STATUS_SUCCEEDED);
+
+    let (slow, _, r) = timed_goal(&mut world, &mut client, 2);
+    let base_error = r.inspections[0].distance_error;
+    set_servo(&mut world, "speed_fraction", serde_json::json!(0.5));
+    let (fast, status, _) = timed_goal(&mut world, &mut client, 1);
+    assert_eq!(status, GoalStatus::STATUS_SUCCEEDED);
+    assert!(
+        fast < 0.75 * slow,
+        "speed_fraction 0.5: {fast:.2} s, at 0.05: {slow:.2} s"
+    );
+
+    set_servo(&mut world, "settle_time", serde_json::json!(1.5));
+    let (settled, _, r) = timed_goal(&mut world, &mut client, 2);
+    // At least one move and the reading each settle 1.5 s instead of 0.1 s.
+    assert!(
+        settled > fast + 2.0,
+        "settle_time 1.5: {settled:.2} s, at 0.1: {fast:.2} s"
+    );
+    set_servo(&mut world, "settle_time", serde_json::json!(0.1));
+    assert_eq!(r.inspections[0].outcome, BerryInspection::OUTCOME_SUCCEEDED);
+
+    // A berry drifting 1 cm/s never lets PBVS converge within its 2 mm tolerance.
+    let drifting = |world: &mut World, client: &mut ActionClient<Inspect>| {
+        let start = world.berries[0].1;
+        let goal = Inspect_Goal {
+            track_ids: vec![1],
+            ..pbvs_goal()
+        };
+        let (_, r) = run(world, client, goal, |w, _, _, t| {
+            w.berries[0].1[1] = start[1] - 0.01 * t;
+            true
+        });
+        world.berries[0].1 = start;
+        r.inspections[0].clone()
+    };
+    // Out of steps, PBVS faces the latest estimate once more: max_pbvs_steps + 1 approaches.
+    let b = drifting(&mut world, &mut client);
+    assert!(b.pbvs_steps >= 4, "max_pbvs_steps 5: {b:?}");
+    set_servo(&mut world, "max_pbvs_steps", serde_json::json!(2));
+    let b = drifting(&mut world, &mut client);
+    assert_eq!(b.pbvs_steps, 3, "max_pbvs_steps 2: {b:?}");
+    set_servo(&mut world, "max_pbvs_steps", serde_json::json!(5));
+    set_servo(&mut world, "pbvs_tolerance", serde_json::json!(0.05));
+    let b = drifting(&mut world, &mut client);
+    assert_eq!(b.pbvs_steps, 1, "pbvs_tolerance 5 cm: {b:?}");
+    set_servo(&mut world, "pbvs_tolerance", serde_json::json!(0.002));
+    set_servo(&mut world, "track_gate", serde_json::json!(0.0005));
+    let b = drifting(&mut world, &mut client);
+    assert_eq!(
+        b.outcome,
+        BerryInspection::OUTCOME_LOST,
+        "track_gate 0.5 mm: {b:?}"
+    );
+    set_servo(&mut world, "track_gate", serde_json::json!(0.03));
+
+    set_servo(&mut world, "rho", serde_json::json!(0.25));
+    let (_, _, r) = timed_goal(&mut world, &mut client, 2);
+    let further = r.inspections[0].distance_error;
+    assert!(
+        (further - base_error).abs() > 0.02,
+        "rho 0.25: distance error {further:.3} m, at 0.20: {base_error:.3} m"
+    );
+    set_servo(&mut world, "rho", serde_json::json!(0.2));
+
+    set_servo(&mut world, "move_timeout", serde_json::json!(1e-6));
+    let (_, status, r) = timed_goal(&mut world, &mut client, 2);
+    assert_eq!(status, GoalStatus::STATUS_ABORTED, "{r:?}");
+    assert!(
+        r.inspections[0].reason.contains("did not finish within"),
+        "{r:?}"
+    );
+    set_servo(&mut world, "move_timeout", serde_json::json!(20.0));
+
+    set_servo(&mut world, "observe_timeout", serde_json::json!(0.4));
+    let started = Instant::now();
+    let (status, r) = run(&mut world, &mut client, pbvs_goal(), |_, _, _, _| false);
+    assert_eq!(status, GoalStatus::STATUS_ABORTED, "{r:?}");
+    assert!(r.message.contains("within 0.4 s"), "{}", r.message);
+    assert!(started.elapsed() < Duration::from_secs(3));
+
+    let refused = node_runtime::param_client::set_remote(
+        &mut world.node,
+        "/servo",
+        &[("model_path", serde_json::json!("/tmp/other.onnx"))],
+        Duration::from_secs(20),
+        &mut || {},
+    )
+    .unwrap();
+    assert!(!refused[0].successful);
+    assert!(refused[0].reason.contains("read-only"), "{refused:?}");
+}

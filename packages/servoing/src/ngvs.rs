@@ -14,7 +14,7 @@
 //! the simulator (servo_eval, 40 berries, two models) the consensus ended 0.01 lower, as the
 //! model's errors at displacements of a centimetre outweigh its image-to-image noise.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::model::predict_each;
 use crate::{
@@ -58,7 +58,7 @@ pub struct NgvsConfig {
 }
 
 /// Which visited pose NGVS ends at.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum NgvsSelection {
     /// The thesis's rule: the highest accuracy predicted from the pose's own image.
