@@ -126,7 +126,7 @@ fn secs(t: &interfaces::builtin_interfaces::msg::Time) -> f64 {
 
 fn main() -> anyhow::Result<()> {
     let mut node = Node::<Params>::init("arm_driver").context("starting the arm driver")?;
-    let params = node.params().get();
+    let mut params = node.params().get();
     let urdf_path = if params.urdf.is_empty() {
         robot_description::default_urdf_path()
     } else {
@@ -233,6 +233,8 @@ fn main() -> anyhow::Result<()> {
                 Err(e) => tracing::warn!("new tolerances not applied: {e}"),
             }
             server.set_command_timeout(latest.command_timeout);
+            // joint_state_rate_hz from the next state on; rate_hz and the rest are read-only.
+            params = latest;
         }
         node_runtime::rate_sleep(&mut last, period);
     }

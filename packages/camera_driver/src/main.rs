@@ -244,27 +244,27 @@ impl NodeParams for Params {
         ]
     }
 
+    /// Everything but `rate_factor` shapes the source, the profile and the publishers made
+    /// at start. (A group name covers its members: `rgb_camera.color_profile`, `bag.*`.)
     fn read_only() -> &'static [&'static str] {
         &[
             "camera_name",
             "camera_namespace",
             "source",
             "intrinsics",
+            "looping",
             "enable_color",
             "enable_depth",
-            "rgb_camera.color_profile",
-            "depth_module.depth_profile",
-            "align_depth.enable",
-            "pointcloud.enable",
+            "rgb_camera",
+            "depth_module",
+            "align_depth",
+            "pointcloud",
             "publish_tf",
             "publish_compressed",
             "jpeg_quality",
             "png_level",
             "cache_mb",
-            "bag.color_topic",
-            "bag.depth_topic",
-            "bag.camera_info_topic",
-            "bag.sync_tolerance",
+            "bag",
         ]
     }
 }

@@ -28,10 +28,22 @@ pub trait NodeParams:
     fn descriptions() -> &'static [(&'static str, &'static str)] {
         &[]
     }
-    /// Names that can only be given at start-up.
+    /// Names that can only be given at start-up; a group's name (`rgb_camera`) covers every
+    /// parameter under it (`rgb_camera.color_profile`). Every other parameter must take
+    /// effect when set.
     fn read_only() -> &'static [&'static str] {
         &[]
     }
+}
+
+/// Whether `name` is read-only for `P` (itself, or a group above it, is listed).
+pub fn is_read_only<P: NodeParams>(name: &str) -> bool {
+    P::read_only().iter().any(|r| {
+        name == *r
+            || name
+                .strip_prefix(r)
+                .is_some_and(|rest| rest.starts_with('.'))
+    })
 }
 
 /// The rcl_interfaces type code of a JSON value.
@@ -305,7 +317,7 @@ impl<P: NodeParams> Parameters<P> {
                 .find(|(n, _)| *n == name)
                 .map(|(_, d)| (*d).to_owned())
                 .unwrap_or_default(),
-            read_only: P::read_only().contains(&name),
+            read_only: is_read_only::<P>(name),
             value,
         })
     }
@@ -328,8 +340,10 @@ impl<P: NodeParams> Parameters<P> {
             let Some(&declared) = state.declared.get(name) else {
                 return Err(format!("parameter '{name}' is not declared"));
             };
-            if P::read_only().contains(&name.as_str()) {
-                return Err(format!("parameter '{name}' is read-only"));
+            if is_read_only::<P>(name) {
+                return Err(format!(
+                    "parameter '{name}' is read-only: the node uses it once, at start (restart it with -p {name}:=<value>)"
+                ));
             }
             flat.insert(name.clone(), coerce(name, declared, value.clone())?);
         }
@@ -398,7 +412,7 @@ mod tests {
     use super::*;
     use serde::Deserialize;
 
-    #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+    #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
     #[serde(deny_unknown_fields)]
     struct Camera {
         fps: f64,
@@ -533,6 +547,32 @@ mod tests {
             .unwrap();
         assert_eq!(p.get().classes, ["a", "b"]);
         assert_eq!(p.version(), 1);
+        // A component may refuse what validate took; then nothing changes either.
+        let refused = p.set_all_accepted(&[("name".into(), Value::from("z"))], &mut |new| {
+            Err(format!("{} refused", new.name))
+        });
+        assert_eq!(refused.unwrap_err(), "z refused");
+        assert_eq!((p.get().name.as_str(), p.version()), ("a", 1));
+    }
+
+    #[test]
+    fn a_group_name_makes_its_members_read_only() {
+        #[derive(Debug, Clone, Default, Serialize, Deserialize)]
+        struct Q {
+            camera: Camera,
+            cameras: bool,
+        }
+        impl NodeParams for Q {
+            fn read_only() -> &'static [&'static str] {
+                &["camera"]
+            }
+        }
+        assert!(is_read_only::<Q>("camera"));
+        assert!(is_read_only::<Q>("camera.fps"));
+        assert!(
+            !is_read_only::<Q>("cameras"),
+            "a prefix of a name is not a group"
+        );
     }
 
     #[test]

@@ -176,8 +176,17 @@ impl NodeParams for Params {
         ]
     }
 
+    /// The world (seed, plants, occlusion, light, classes), the start pose and the sensor
+    /// schedule are built once, at start.
     fn read_only() -> &'static [&'static str] {
         &[
+            "seed",
+            "plants_per_row",
+            "occlusion",
+            "light",
+            "class_mix",
+            "start_facing_berry",
+            "start_distance",
             "camera_rate_hz",
             "joint_state_rate_hz",
             "spectrometer_rate_hz",
