@@ -175,11 +175,25 @@ fn main() -> anyhow::Result<()> {
     let period = Duration::from_secs_f64(1.0 / params.rate_hz);
     let mut last = Instant::now();
     let mut next_state = 0.0;
-    let mut params_version = node.params().version();
+    // Parameter sets are served here, between control cycles: a set reaches the controller
+    // before its reply, so a goal sent after the reply meets the new tolerances.
+    let mut param_services = node.take_param_services();
     let mut bad_commands = 0u64;
     let mut errors = node_runtime::TransientErrors::default();
     let mut backend_faults = 0u64;
     while node.ok() {
+        if let Some(services) = &mut param_services {
+            services.poll_with(&mut |latest: &Params| {
+                let controller = arm_controller::arm_controller(&description, latest.tolerances())
+                    .map_err(|e| format!("tolerances refused by the controller: {e}"))?;
+                server.set_controller(controller);
+                server.set_command_timeout(latest.command_timeout);
+                // joint_state_rate_hz from the next state on; rate_hz and the rest are
+                // read-only.
+                params = latest.clone();
+                Ok(())
+            });
+        }
         let stamp = node.now();
         let now = secs(&stamp);
         loop {
@@ -224,17 +238,6 @@ fn main() -> anyhow::Result<()> {
                 backend_faults += 1;
                 tracing::error!("arm state read failed ({backend_faults} so far): {e}");
             }
-        }
-        if node.params().version() != params_version {
-            params_version = node.params().version();
-            let latest = node.params().get();
-            match arm_controller::arm_controller(&description, latest.tolerances()) {
-                Ok(c) => server.set_controller(c),
-                Err(e) => tracing::warn!("new tolerances not applied: {e}"),
-            }
-            server.set_command_timeout(latest.command_timeout);
-            // joint_state_rate_hz from the next state on; rate_hz and the rest are read-only.
-            params = latest;
         }
         node_runtime::rate_sleep(&mut last, period);
     }

@@ -253,3 +253,120 @@ fn unknown_backend_fails_the_start_clearly() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("unknown backend `cr1-serial`"), "{stderr}");
 }
+
+fn set_driver(peer: &mut Peer, values: &[(&str, serde_json::Value)]) {
+    let results = node_runtime::param_client::set_remote(
+        &mut peer.node,
+        "/arm_driver",
+        values,
+        Duration::from_secs(20),
+        &mut || {},
+    )
+    .unwrap();
+    assert!(
+        results.iter().all(|r| r.successful),
+        "{values:?}: {results:?}"
+    );
+}
+
+/// Joint states per second over `window`.
+fn joint_state_rate(peer: &mut Peer, window: Duration) -> f64 {
+    while let Ok(Some(_)) = peer.joints.take() {}
+    let start = Instant::now();
+    let mut n = 0;
+    while start.elapsed() < window {
+        while let Ok(Some((msg, _))) = peer.joints.take() {
+            peer.latest = Some(msg);
+            n += 1;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    n as f64 / window.as_secs_f64()
+}
+
+/// Every parameter that is not read-only takes effect when set: the joint-state rate, the
+/// goal tolerances (a set that a move cannot meet aborts the next goal with the controller's
+/// error code) and the command watchdog; read-only ones are refused. (The path tolerance
+/// goes to the same controller as the goal tolerance; the emulated arm tracks a move too
+/// closely for a test to break it.)
+#[test]
+fn parameters_take_effect_when_set() {
+    let _driver = spawn_driver(&[]);
+    let mut peer = Peer::new();
+    peer.wait_for_joints();
+    let fast = joint_state_rate(&mut peer, Duration::from_secs(1));
+    set_driver(
+        &mut peer,
+        &[("joint_state_rate_hz", serde_json::json!(10.0))],
+    );
+    let slow = joint_state_rate(&mut peer, Duration::from_secs(1));
+    assert!(
+        fast > 30.0 && slow < 15.0,
+        "50 Hz: {fast:.1}/s, 10 Hz: {slow:.1}/s"
+    );
+
+    // A goal tolerance of 1 nrad within 1 ms of the end: the emulated arm's lag (~20 µrad at
+    // the end of a fast move) misses it.
+    let mut client = client(&mut peer);
+    set_driver(
+        &mut peer,
+        &[
+            ("goal_tolerance", serde_json::json!(1e-9)),
+            ("goal_time", serde_json::json!(0.001)),
+        ],
+    );
+    let id = client
+        .send_goal(goal([0.6, 0.2, 1.37, 0.1, 0.5], 0.6))
+        .unwrap();
+    let (status, result) = client
+        .wait_for_result(&id, Duration::from_secs(20), Duration::from_millis(10))
+        .unwrap()
+        .expect("a result");
+    assert_eq!(status, GoalStatus::STATUS_ABORTED, "{result:?}");
+    assert_eq!(
+        result.error_code,
+        FollowJointTrajectory_Result::GOAL_TOLERANCE_VIOLATED,
+        "{result:?}"
+    );
+    set_driver(
+        &mut peer,
+        &[
+            ("goal_tolerance", serde_json::json!(0.02)),
+            ("goal_time", serde_json::json!(2.0)),
+        ],
+    );
+    let id = client.send_goal(goal(HOME, 2.0)).unwrap();
+    let (status, result) = client
+        .wait_for_result(&id, Duration::from_secs(20), Duration::from_millis(10))
+        .unwrap()
+        .expect("a result");
+    assert_eq!(status, GoalStatus::STATUS_SUCCEEDED, "{result:?}");
+
+    // A watchdog of 5 s: a silent command stream no longer stops the arm after 0.3 s.
+    set_driver(&mut peer, &[("command_timeout", serde_json::json!(5.0))]);
+    let commands = peer
+        .node
+        .publisher::<JointTrajectory>(arm_controller::COMMAND_TOPIC, QosClass::Reliable)
+        .unwrap();
+    let until = Instant::now() + Duration::from_secs(15);
+    while !peer.positions().is_some_and(|p| p[0] > 0.05) {
+        assert!(Instant::now() < until, "the arm never followed the stream");
+        commands
+            .publish(trajectory([1.2, 0.0, HOME[2], 0.0, 0.0], 4.0))
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let a = peer.positions_after(Duration::from_millis(600));
+    let b = peer.positions_after(Duration::from_millis(800));
+    assert!(b[0] > a[0] + 0.05, "the arm stopped: {a:?} -> {b:?}");
+
+    let refused = node_runtime::param_client::set_remote(
+        &mut peer.node,
+        "/arm_driver",
+        &[("rate_hz", serde_json::json!(100.0))],
+        Duration::from_secs(20),
+        &mut || {},
+    )
+    .unwrap();
+    assert!(!refused[0].successful && refused[0].reason.contains("read-only"));
+}
