@@ -25,7 +25,7 @@ use robot_description::{HOME, RobotDescription};
 
 fn domain() -> u16 {
     // A domain no other process on the machine holds; the test binaries' ranges do not overlap
-    // either: arm_driver 110-139, servo 140-169, node_runtime 170-229.
+    // either: arm_driver 110-139, servo 140-169, node_runtime 170-209, demo 210-229.
     node_runtime::domain_lease::process_domain(140..=169)
 }
 
