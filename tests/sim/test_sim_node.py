@@ -809,6 +809,49 @@ def test_sensors_keep_publishing_after_regenerate(regenerated):
 # last: shutdown
 
 
+def test_live_parameters_take_effect_when_set(live):
+    """`ros2 param set /sim ...`: the camera noise, the JPEG quality and the compressed copies
+    change from the next frame; the world (seed, plants, light...) is read-only and a set of it
+    is refused with the reason. (rate_factor and the trajectory tolerances: the pace tests and
+    the arm tests below.)"""
+    def frames(topic, typ, n):
+        sub = live.subscribe(topic, typ, QOS_SENSOR)
+        got = sub.wait(n + 1, FIRST_TIMEOUT, what=topic)
+        return got[1:]   # the first may predate the set
+
+    def set_ok(values):
+        res = live.param_set(NODE_FQN, values)
+        assert all(r.successful for r in res), res
+
+    colour = f"{CAM}/color/image_raw"
+    try:
+        set_ok({"noise": False})
+        a, b = frames(colour, T.Image, 2)
+        assert bytes(a.data) == bytes(b.data), "without noise a still scene renders the same twice"
+        set_ok({"noise": True})
+        a, b = frames(colour, T.Image, 2)
+        assert bytes(a.data) != bytes(b.data), "with noise two frames differ"
+
+        jpeg = f"{CAM}/color/image_raw/compressed"
+        set_ok({"jpeg_quality": 95})
+        fine = np.mean([len(m.data) for m in frames(jpeg, S.CompressedImage, 2)])
+        set_ok({"jpeg_quality": 10})
+        coarse = np.mean([len(m.data) for m in frames(jpeg, S.CompressedImage, 2)])
+        assert coarse < 0.5 * fine, f"JPEG quality 10: {coarse:.0f} bytes, 95: {fine:.0f}"
+
+        set_ok({"publish_compressed": False})
+        sub = live.subscribe(jpeg, S.CompressedImage, QOS_SENSOR)
+        live.subscribe(colour, T.Image, QOS_SENSOR).wait(2, FIRST_TIMEOUT, what=colour)
+        sub.take()
+        live.subscribe(colour, T.Image, QOS_SENSOR).wait(2, FIRST_TIMEOUT, what=colour)
+        assert not sub.take(), "compressed copies after publish_compressed false"
+    finally:
+        set_ok({"noise": True, "jpeg_quality": 80, "publish_compressed": True})
+    for name, value in [("seed", 7), ("plants_per_row", 5), ("light", 0.5), ("camera_rate_hz", 10.0)]:
+        res = live.param_set(NODE_FQN, {name: value})
+        assert not res[0].successful and "read-only" in res[0].reason, (name, res)
+
+
 def test_zz_sigint_clean_shutdown(sim, peer):
     sim.check_alive()
     rc, took, escalated = sim.stop()
