@@ -14,10 +14,12 @@ use std::any::Any;
 use std::marker::PhantomData;
 use std::time::Duration;
 
-use interfaces::RosMessage;
+use interfaces::action_msgs::msg::{GoalStatus, GoalStatusArray};
 use interfaces::builtin_interfaces::msg::Time;
+use interfaces::{RosAction, RosMessage};
 use ros2_client::{Publisher, Subscription};
 
+use crate::action::{ActionEvent, ActionServer, GoalId};
 use crate::clock::from_nanos;
 use crate::{NodeParams, QosClass, RuntimeError};
 
@@ -51,6 +53,10 @@ pub trait Component {
     fn on_params(&mut self, _params: &Self::Params) -> Result<(), String> {
         Ok(())
     }
+
+    /// The node is stopping (SIGINT / SIGTERM): end what runs (stop a motion, end a goal);
+    /// what it publishes here still goes out.
+    fn on_shutdown(&mut self, _ctx: &mut Context<'_>) {}
 }
 
 /// What a component was given to react with: the time and its outputs.
@@ -59,10 +65,47 @@ pub struct Context<'a> {
     emitted: &'a mut Vec<Emitted>,
 }
 
-/// One message a component published, not yet serialized.
-pub struct Emitted {
-    pub output: usize,
-    pub message: Box<dyn Any + Send>,
+/// What a component emitted, not yet serialized: a message on an output, or an answer to an
+/// action's client.
+pub enum Emitted {
+    Message {
+        output: usize,
+        message: Box<dyn Any + Send>,
+    },
+    Action {
+        server: usize,
+        goal: GoalId,
+        reply: ActionReply,
+    },
+}
+
+/// A component's answer about one goal of one of its action servers.
+pub enum ActionReply {
+    Accept,
+    Reject,
+    Feedback(Box<dyn Any + Send>),
+    /// The goal ended with this `action_msgs/GoalStatus` status and its result.
+    End {
+        status: i8,
+        result: Box<dyn Any + Send>,
+    },
+}
+
+impl ActionReply {
+    /// Its name in captured outputs: `accept`, `reject`, `feedback`, `succeeded`,
+    /// `aborted`, `canceled`.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            ActionReply::Accept => "accept",
+            ActionReply::Reject => "reject",
+            ActionReply::Feedback(_) => "feedback",
+            ActionReply::End { status, .. } => match *status {
+                GoalStatus::STATUS_SUCCEEDED => "succeeded",
+                GoalStatus::STATUS_CANCELED => "canceled",
+                _ => "aborted",
+            },
+        }
+    }
 }
 
 impl<'a> Context<'a> {
@@ -80,12 +123,62 @@ impl<'a> Context<'a> {
     }
 
     pub fn publish<T: RosMessage>(&mut self, output: Output<T>, message: T) {
-        self.emitted.push(Emitted {
+        self.emitted.push(Emitted::Message {
             output: output.index,
             message: Box::new(message),
         });
     }
+
+    fn reply<A>(&mut self, server: ActionPort<A>, goal: GoalId, reply: ActionReply) {
+        self.emitted.push(Emitted::Action {
+            server: server.index,
+            goal,
+            reply,
+        });
+    }
+
+    pub fn accept<A: RosAction>(&mut self, server: ActionPort<A>, goal: GoalId) {
+        self.reply(server, goal, ActionReply::Accept);
+    }
+
+    pub fn reject<A: RosAction>(&mut self, server: ActionPort<A>, goal: GoalId) {
+        self.reply(server, goal, ActionReply::Reject);
+    }
+
+    pub fn feedback<A: RosAction>(
+        &mut self,
+        server: ActionPort<A>,
+        goal: GoalId,
+        feedback: A::Feedback,
+    ) {
+        self.reply(server, goal, ActionReply::Feedback(Box::new(feedback)));
+    }
+
+    /// Ends `goal` with `status` (`GoalStatus::STATUS_SUCCEEDED`, `_ABORTED` or `_CANCELED`).
+    pub fn end<A: RosAction>(
+        &mut self,
+        server: ActionPort<A>,
+        goal: GoalId,
+        status: i8,
+        result: A::Result,
+    ) {
+        let result = Box::new(result);
+        self.reply(server, goal, ActionReply::End { status, result });
+    }
 }
+
+/// A typed handle on one declared action server.
+pub struct ActionPort<A> {
+    index: usize,
+    _type: PhantomData<fn(A)>,
+}
+
+impl<A> Clone for ActionPort<A> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<A> Copy for ActionPort<A> {}
 
 /// A typed handle on one declared output.
 pub struct Output<T> {
@@ -123,10 +216,33 @@ pub struct OutputPort {
     advertise: Advertise,
 }
 
-/// A component's topics, each with its type and QoS class.
+type Serve<I> =
+    Box<dyn Fn(&mut dyn Endpoints, &str) -> Result<Box<dyn ActionDriver<I>>, RuntimeError> + Send>;
+type EncodeReply = Box<dyn Fn(&ActionReply) -> Option<(&'static str, Vec<u8>)> + Send>;
+/// A goal (type-erased) or a cancel request as the component's input.
+type WrapEvent<I> = Box<dyn Fn(ActionEvent<Box<dyn Any>>) -> Option<I> + Send>;
+
+pub struct ActionServerPort<I> {
+    pub name: String,
+    pub type_name: &'static str,
+    serve: Serve<I>,
+    encode: EncodeReply,
+    event: WrapEvent<I>,
+}
+
+impl<I> ActionServerPort<I> {
+    /// A reply as (type name, CDR) for captured outputs: the feedback or result message,
+    /// or the goal id for accept / reject.
+    pub fn encode(&self, reply: &ActionReply) -> Option<(&'static str, Vec<u8>)> {
+        (self.encode)(reply)
+    }
+}
+
+/// A component's topics and action servers, each with its type and QoS class.
 pub struct Ports<I> {
     inputs: Vec<InputPort<I>>,
     outputs: Vec<OutputPort>,
+    action_servers: Vec<ActionServerPort<I>>,
 }
 
 impl<I> Default for Ports<I> {
@@ -134,6 +250,7 @@ impl<I> Default for Ports<I> {
         Ports {
             inputs: Vec::new(),
             outputs: Vec::new(),
+            action_servers: Vec::new(),
         }
     }
 }
@@ -175,6 +292,79 @@ impl<I: 'static> Ports<I> {
         }
     }
 
+    /// Serve action `name` (both rmw request mappings); its goals and cancel requests reach
+    /// the component as `wrap(event)`, and it answers through [`Context::accept`],
+    /// [`Context::feedback`], [`Context::end`].
+    pub fn action_server<A: RosAction + 'static>(
+        &mut self,
+        name: &str,
+        wrap: fn(ActionEvent<A::Goal>) -> I,
+    ) -> ActionPort<A> {
+        self.action_servers.push(ActionServerPort {
+            name: name.to_owned(),
+            type_name: A::TYPE_NAME,
+            serve: Box::new(move |endpoints, resolved| {
+                let mut feedback = Some(endpoints.publisher::<A::FeedbackMessage>(
+                    &format!("{resolved}/_action/feedback"),
+                    QosClass::Reliable,
+                )?);
+                let mut status = Some(endpoints.publisher::<GoalStatusArray>(
+                    &format!("{resolved}/_action/status"),
+                    QosClass::ActionStatus,
+                )?);
+                let mut made = None;
+                endpoints.with_node(&mut |node, context| {
+                    made = Some(ActionServer::<A>::new(
+                        resolved.to_owned(),
+                        node,
+                        context,
+                        feedback.take().expect("made once"),
+                        status.take().expect("made once"),
+                    )?);
+                    Ok(())
+                })?;
+                let server =
+                    made.ok_or_else(|| RuntimeError::Dds(format!("{resolved} not made")))?;
+                Ok(Box::new(TypedActionServer { server, wrap }) as Box<dyn ActionDriver<I>>)
+            }),
+            encode: Box::new(|reply| match reply {
+                ActionReply::Accept | ActionReply::Reject => None,
+                ActionReply::Feedback(f) => f
+                    .downcast_ref::<A::Feedback>()
+                    .and_then(|f| interfaces::cdr::to_vec(f).ok())
+                    .map(|cdr| (<A::Feedback as RosMessage>::TYPE_NAME, cdr)),
+                ActionReply::End { result, .. } => result
+                    .downcast_ref::<A::Result>()
+                    .and_then(|r| interfaces::cdr::to_vec(r).ok())
+                    .map(|cdr| (<A::Result as RosMessage>::TYPE_NAME, cdr)),
+            }),
+            event: Box::new(move |event| match event {
+                ActionEvent::Goal { id, goal } => goal
+                    .downcast::<A::Goal>()
+                    .ok()
+                    .map(|goal| wrap(ActionEvent::Goal { id, goal: *goal })),
+                ActionEvent::Cancel { id } => Some(wrap(ActionEvent::Cancel { id })),
+            }),
+        });
+        ActionPort {
+            index: self.action_servers.len() - 1,
+            _type: PhantomData,
+        }
+    }
+
+    pub fn action_servers(&self) -> &[ActionServerPort<I>] {
+        &self.action_servers
+    }
+
+    /// A goal or a cancel request for the action server `name`, as the component takes it;
+    /// `None` when it serves no such action or the goal is of another type.
+    pub fn action_event(&self, name: &str, event: ActionEvent<Box<dyn Any>>) -> Option<I> {
+        self.action_servers
+            .iter()
+            .find(|p| p.name == name)
+            .and_then(|p| (p.event)(event))
+    }
+
     pub fn inputs(&self) -> &[InputPort<I>] {
         &self.inputs
     }
@@ -201,6 +391,18 @@ impl<I: 'static> Ports<I> {
             .iter()
             .zip(resolved)
             .map(|(p, name)| (p.subscribe)(endpoints, name))
+            .collect()
+    }
+
+    pub(crate) fn serve(
+        &self,
+        endpoints: &mut dyn Endpoints,
+        resolved: &[String],
+    ) -> Result<Vec<Box<dyn ActionDriver<I>>>, RuntimeError> {
+        self.action_servers
+            .iter()
+            .zip(resolved)
+            .map(|(p, name)| (p.serve)(endpoints, name))
             .collect()
     }
 
@@ -235,6 +437,15 @@ pub trait Endpoints {
         qos: QosClass,
         dds_type: &'static str,
         make: &mut dyn FnMut(&mut ros2_client::Node, &rustdds::Topic) -> Result<(), RuntimeError>,
+    ) -> Result<(), RuntimeError>;
+
+    /// Hands the ros2-client node and context to `make` (an action server's services).
+    fn with_node(
+        &mut self,
+        make: &mut dyn FnMut(
+            &mut ros2_client::Node,
+            &ros2_client::Context,
+        ) -> Result<(), RuntimeError>,
     ) -> Result<(), RuntimeError>;
 }
 
@@ -314,5 +525,53 @@ impl<T: RosMessage> OutputSink for TypedOutput<T> {
         self.publisher
             .publish(*message)
             .map_err(|e| format!("{e:?}"))
+    }
+}
+
+/// One action server over DDS.
+pub(crate) trait ActionDriver<I> {
+    fn poll(&mut self, now: Time) -> Vec<I>;
+    fn reply(&mut self, goal: GoalId, reply: ActionReply, now: Time) -> Result<(), String>;
+    /// Forgets ended goals beyond the newest 100.
+    fn expire(&mut self);
+}
+
+struct TypedActionServer<A: RosAction, I> {
+    server: ActionServer<A>,
+    wrap: fn(ActionEvent<A::Goal>) -> I,
+}
+
+impl<A: RosAction, I> ActionDriver<I> for TypedActionServer<A, I> {
+    fn poll(&mut self, now: Time) -> Vec<I> {
+        self.server.poll(now).into_iter().map(self.wrap).collect()
+    }
+
+    fn reply(&mut self, goal: GoalId, reply: ActionReply, now: Time) -> Result<(), String> {
+        let s = &mut self.server;
+        let result = match reply {
+            ActionReply::Accept => s.accept(&goal, now),
+            ActionReply::Reject => s.reject(&goal, now),
+            ActionReply::Feedback(f) => {
+                let f = f
+                    .downcast::<A::Feedback>()
+                    .map_err(|_| format!("feedback that is not {}'s", A::TYPE_NAME))?;
+                s.publish_feedback(&goal, *f)
+            }
+            ActionReply::End { status, result } => {
+                let r = *result
+                    .downcast::<A::Result>()
+                    .map_err(|_| format!("a result that is not {}'s", A::TYPE_NAME))?;
+                match status {
+                    GoalStatus::STATUS_SUCCEEDED => s.succeed(&goal, r),
+                    GoalStatus::STATUS_CANCELED => s.canceled(&goal, r),
+                    _ => s.abort(&goal, r),
+                }
+            }
+        };
+        result.map_err(|e| e.to_string())
+    }
+
+    fn expire(&mut self) {
+        self.server.expire(100);
     }
 }

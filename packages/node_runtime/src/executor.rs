@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use mio::{Events, Interest, Poll, Token};
 
 use crate::clock::to_nanos;
-use crate::component::{Component, Context, Emitted, InputSource, OutputSink};
+use crate::component::{ActionDriver, Component, Context, Emitted, InputSource, OutputSink};
 use crate::param_services::ParamServices;
 use crate::{Node, RuntimeError, TransientErrors};
 
@@ -22,6 +22,8 @@ pub struct Executor<C: Component> {
     component: C,
     inputs: Vec<Box<dyn InputSource<C::Input>>>,
     outputs: Vec<Box<dyn OutputSink>>,
+    actions: Vec<Box<dyn ActionDriver<C::Input>>>,
+    action_names: Vec<String>,
     topics: Vec<String>,
     input_topics: Vec<String>,
     services: Option<ParamServices<C::Params>>,
@@ -47,8 +49,14 @@ impl<C: Component> Executor<C> {
             .iter()
             .map(|p| node.resolve(&p.topic))
             .collect();
+        let action_names: Vec<String> = ports
+            .action_servers()
+            .iter()
+            .map(|p| node.resolve(&p.name))
+            .collect();
         let mut inputs = ports.subscribe(&mut node, &input_names)?;
         let outputs = ports.advertise(&mut node, &output_names)?;
+        let actions = ports.serve(&mut node, &action_names)?;
         let poll = Poll::new().map_err(|e| RuntimeError::Dds(format!("poll: {e}")))?;
         for (i, input) in inputs.iter_mut().enumerate() {
             poll.registry()
@@ -62,6 +70,8 @@ impl<C: Component> Executor<C> {
             component,
             inputs,
             outputs,
+            actions,
+            action_names,
             topics: output_names,
             input_topics: input_names,
             services,
@@ -81,11 +91,16 @@ impl<C: Component> Executor<C> {
         &self.component
     }
 
-    /// Runs until SIGINT / SIGTERM (or [`crate::request_shutdown`]); returns the component.
+    /// Runs until SIGINT / SIGTERM (or [`crate::request_shutdown`]), then lets the component
+    /// end what runs ([`Component::on_shutdown`]) and sends what it said; returns it.
     pub fn spin(mut self) -> Result<C, RuntimeError> {
         while self.node.ok() {
             self.spin_once();
         }
+        let now = to_nanos(&self.node.now());
+        self.component
+            .on_shutdown(&mut Context::new(now, &mut self.emitted));
+        self.send();
         Ok(self.component)
     }
 
@@ -109,9 +124,17 @@ impl<C: Component> Executor<C> {
             let component = &mut self.component;
             services.poll_with(&mut |p| component.on_params(p));
         }
-        let now = to_nanos(&self.node.now());
+        let stamp = self.node.now();
+        let now = to_nanos(&stamp);
         let emitted = &mut self.emitted;
         let mut took = false;
+        for action in &mut self.actions {
+            for event in action.poll(stamp.clone()) {
+                took = true;
+                self.component
+                    .on_input(event, &mut Context::new(now, emitted));
+            }
+        }
         for (i, input) in self.inputs.iter_mut().enumerate() {
             while let Some(message) = input.take() {
                 match message {
@@ -136,10 +159,32 @@ impl<C: Component> Executor<C> {
             let period = self.component.tick_period().unwrap_or(SERVICE_PERIOD);
             self.next_tick = Some((t + period).max(Instant::now()));
         }
-        for e in emitted.drain(..) {
-            let topic = &self.topics[e.output];
-            let result = self.outputs[e.output].publish(e.message);
-            self.errors.check(&format!("publishing on {topic}"), result);
+        self.send();
+        for action in &mut self.actions {
+            action.expire();
+        }
+    }
+
+    /// Publishes what the component emitted and sends its action answers.
+    fn send(&mut self) {
+        let stamp = self.node.now();
+        for e in self.emitted.drain(..) {
+            match e {
+                Emitted::Message { output, message } => {
+                    let result = self.outputs[output].publish(message);
+                    let what = format!("publishing on {}", self.topics[output]);
+                    self.errors.check(&what, result);
+                }
+                Emitted::Action {
+                    server,
+                    goal,
+                    reply,
+                } => {
+                    let what = format!("{} {}", self.action_names[server], reply.kind());
+                    let result = self.actions[server].reply(goal, reply, stamp.clone());
+                    self.errors.check(&what, result);
+                }
+            }
         }
     }
 

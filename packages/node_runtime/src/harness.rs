@@ -5,8 +5,9 @@
 
 use std::path::Path;
 
-use interfaces::RosMessage;
+use interfaces::{RosAction, RosMessage};
 
+use crate::action::{ActionEvent, GoalId};
 use crate::component::{Component, Context, Emitted};
 use crate::params::NodeParams;
 
@@ -107,6 +108,49 @@ impl<C: Component> Harness<C> {
         }
     }
 
+    /// A goal for the component's action server `action` at `time_ns`. Its answers are
+    /// captured as outputs on `<action>/accept`, `/reject`, `/feedback`, `/succeeded`,
+    /// `/aborted`, `/canceled` (the feedback or result as CDR; the goal id for the others).
+    pub fn feed_goal<A: RosAction + 'static>(
+        &mut self,
+        action: &str,
+        time_ns: i64,
+        id: GoalId,
+        goal: A::Goal,
+    ) -> Fed {
+        let goal: Box<dyn std::any::Any> = Box::new(goal);
+        self.feed_action(action, time_ns, ActionEvent::Goal { id, goal })
+    }
+
+    /// A client's cancel request for goal `id` of `action`.
+    pub fn feed_cancel(&mut self, action: &str, time_ns: i64, id: GoalId) -> Fed {
+        self.feed_action(action, time_ns, ActionEvent::Cancel { id })
+    }
+
+    fn feed_action(
+        &mut self,
+        action: &str,
+        time_ns: i64,
+        event: ActionEvent<Box<dyn std::any::Any>>,
+    ) -> Fed {
+        self.advance_to(time_ns);
+        let Some(input) = self.component.ports().action_event(action, event) else {
+            return Fed::NotAnInput;
+        };
+        let mut ctx = Context::new(self.now_ns, &mut self.emitted);
+        self.component.on_input(input, &mut ctx);
+        self.component.on_step(&mut ctx);
+        self.capture();
+        Fed::Taken
+    }
+
+    /// The node stopping: [`Component::on_shutdown`] at the current time.
+    pub fn shutdown(&mut self) {
+        self.component
+            .on_shutdown(&mut Context::new(self.now_ns, &mut self.emitted));
+        self.capture();
+    }
+
     /// Feeds every message in order; returns how many the component took.
     pub fn play<'a>(&mut self, messages: impl IntoIterator<Item = &'a TopicMessage>) -> usize {
         let mut taken = 0;
@@ -132,16 +176,45 @@ impl<C: Component> Harness<C> {
     }
 
     fn capture(&mut self) {
-        let outputs = self.component.ports().outputs();
+        let ports = self.component.ports();
         for e in self.emitted.drain(..) {
-            let port = &outputs[e.output];
-            match port.encode(e.message.as_ref()) {
-                Some(cdr) => self.captured.push(TopicMessage {
-                    topic: port.topic.clone(),
-                    type_name: port.type_name.to_owned(),
-                    time_ns: self.now_ns,
-                    cdr,
-                }),
+            let captured = match e {
+                Emitted::Message { output, message } => {
+                    let port = &ports.outputs()[output];
+                    port.encode(message.as_ref()).map(|cdr| TopicMessage {
+                        topic: port.topic.clone(),
+                        type_name: port.type_name.to_owned(),
+                        time_ns: self.now_ns,
+                        cdr,
+                    })
+                }
+                Emitted::Action {
+                    server,
+                    goal,
+                    reply,
+                } => {
+                    let port = &ports.action_servers()[server];
+                    let (type_name, cdr) = match reply {
+                        crate::component::ActionReply::Accept
+                        | crate::component::ActionReply::Reject => (port.type_name, goal.to_vec()),
+                        _ => match port.encode(&reply) {
+                            Some(encoded) => encoded,
+                            None => {
+                                self.unencodable += 1;
+                                continue;
+                            }
+                        },
+                    };
+                    Some(TopicMessage {
+                        topic: format!("{}/{}", port.name, reply.kind()),
+                        type_name: type_name.to_owned(),
+                        time_ns: self.now_ns,
+                        cdr,
+                    })
+                }
+            };
+            match captured {
+                Some(m) => self.captured.push(m),
                 None => self.unencodable += 1,
             }
         }

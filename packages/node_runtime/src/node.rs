@@ -382,6 +382,13 @@ impl<P: NodeParams> crate::component::Endpoints for Node<P> {
             .map_err(|e| RuntimeError::Dds(format!("topic {resolved}: {e}")))?;
         make(&mut self.ros_node, &topic)
     }
+
+    fn with_node(
+        &mut self,
+        make: &mut dyn FnMut(&mut ros2_client::Node, &Context) -> Result<(), RuntimeError>,
+    ) -> Result<(), RuntimeError> {
+        make(&mut self.ros_node, &self.context)
+    }
 }
 
 fn normalise_namespace(ns: &str) -> String {
