@@ -1,6 +1,8 @@
 //! The navigation logic of `base_driver`, without DDS: a goal is checked against the aisle,
 //! then driven on odometry with [`mobile_base::GoToController`] until within tolerance,
-//! cancelled, blocked (no progress) or silent odometry.
+//! cancelled, blocked (no progress) or silent odometry. [`node`] is the node's component.
+
+pub mod node;
 
 use mobile_base::{BaseLimits, GoToController, Pose2, Twist2};
 use serde::{Deserialize, Serialize};
