@@ -146,6 +146,22 @@ impl Detector {
         frame: &Frame<'_>,
         intrinsics: Option<&Intrinsics>,
     ) -> Result<Vec<Detection>, DetectorError> {
+        self.detect_timed(frame, intrinsics).map(|(d, _)| d)
+    }
+
+    /// [`Self::detect`] with where the time went (for the bench).
+    pub fn detect_timed(
+        &mut self,
+        frame: &Frame<'_>,
+        intrinsics: Option<&Intrinsics>,
+    ) -> Result<(Vec<Detection>, StageTimes), DetectorError> {
+        let mut times = StageTimes::default();
+        let mut clock = std::time::Instant::now();
+        let mut lap = |slot: &mut std::time::Duration| {
+            let now = std::time::Instant::now();
+            *slot += now - clock;
+            clock = now;
+        };
         if self.needs_depth() && frame.depth_m.is_none() {
             return Err(DetectorError::Frame(
                 "this is an RGB-D model and the frame has no depth".into(),
@@ -169,8 +185,10 @@ impl Detector {
             self.size,
             self.channels,
         )?;
+        lap(&mut times.letterbox);
         let shape = [1, self.channels as i64, self.size as i64, self.size as i64];
         let outputs = self.model.run(&[(&shape, &tensor)])?;
+        lap(&mut times.inference);
         let instances = yolo::decode(
             (&outputs[0].0, &outputs[0].1),
             (&outputs[1].0, &outputs[1].1),
@@ -178,7 +196,8 @@ impl Detector {
             &lb,
             &self.config,
         )?;
-        Ok(instances
+        lap(&mut times.decode);
+        let detections = instances
             .into_iter()
             .map(|instance| {
                 let centroid = match (frame.depth_m, intrinsics) {
@@ -195,7 +214,31 @@ impl Detector {
                     centroid,
                 }
             })
-            .collect())
+            .collect();
+        lap(&mut times.centroids);
+        Ok((detections, times))
+    }
+}
+
+/// Where one frame's detection time went.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StageTimes {
+    /// Letterbox and the input tensor (and the depth channel).
+    pub letterbox: std::time::Duration,
+    /// ONNX Runtime.
+    pub inference: std::time::Duration,
+    /// Scores, NMS and the masks of the kept instances.
+    pub decode: std::time::Duration,
+    /// The 3D centroids.
+    pub centroids: std::time::Duration,
+}
+
+impl std::ops::AddAssign for StageTimes {
+    fn add_assign(&mut self, o: StageTimes) {
+        self.letterbox += o.letterbox;
+        self.inference += o.inference;
+        self.decode += o.decode;
+        self.centroids += o.centroids;
     }
 }
 

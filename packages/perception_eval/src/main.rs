@@ -16,7 +16,7 @@
 mod figures;
 
 use std::path::PathBuf;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
@@ -570,30 +570,52 @@ fn bench(
                 (color, depth)
             })
             .collect();
-        let mut run = |i: usize| -> anyhow::Result<usize> {
+        // Per stage: message decode, the detector's own stages, message build + CDR.
+        let mut stages = detector::StageTimes::default();
+        let (mut unpack, mut pack) = (Duration::ZERO, Duration::ZERO);
+        let mut found = 0usize;
+        let mut run = |i: usize, stages: &mut detector::StageTimes| -> anyhow::Result<usize> {
             let (color, depth) = &messages[i % messages.len()];
+            let t = Instant::now();
             let c = camera::decode_image(color)?;
             let d = camera::decode_image(depth)?;
             let (camera::Pixels::Rgb8(rgb), camera::Pixels::DepthM(dm)) = (c.pixels, d.pixels)
             else {
                 anyhow::bail!("encodings");
             };
+            unpack += t.elapsed();
             let frame = Frame {
                 width: c.width,
                 height: c.height,
                 rgb: &rgb,
                 depth_m: Some(&dm),
             };
-            let dets = detector.detect(&frame, Some(&k))?;
+            let (dets, times) = detector.detect_timed(&frame, Some(&k))?;
+            *stages += times;
+            found += dets.len();
+            let t = Instant::now();
             let msg = detector::output::detection_array(&header, c.width, c.height, "bench", &dets);
-            Ok(interfaces::cdr::to_vec(&msg)?.len())
+            let bytes = interfaces::cdr::to_vec(&msg)?.len();
+            pack += t.elapsed();
+            Ok(bytes)
         };
-        run(0)?;
+        run(0, &mut detector::StageTimes::default())?;
         let started = Instant::now();
         for i in 0..frames as usize {
-            run(i)?;
+            run(i, &mut stages)?;
         }
         let per = started.elapsed().as_secs_f64() / frames as f64;
+        let ms = |d: Duration| d.as_secs_f64() * 1e3 / frames as f64;
+        println!(
+            "detector {name:<5} per stage, ms/frame: message decode {:.2}, letterbox {:.2}, ONNX {:.2}, NMS + masks {:.2}, centroids {:.2}, message + CDR {:.2} ({:.1} detections/frame)",
+            ms(unpack),
+            ms(stages.letterbox),
+            ms(stages.inference),
+            ms(stages.decode),
+            ms(stages.centroids),
+            ms(pack),
+            found as f64 / (frames + 1) as f64
+        );
         if let Some(py) = python {
             let theirs = python_peer(py, path, &scenes, detector.needs_depth())?;
             println!(
