@@ -76,6 +76,34 @@ pub fn depth_channel(d: f32) -> u8 {
     }
 }
 
+/// Millimetres up to the clip: [`depth_channel`] of every whole millimetre.
+const LUT_MM: usize = 300;
+
+/// [`depth_channel`] by table (the exporter quantised depth to millimetres, so the table holds
+/// every value it can give): the same bytes at a fraction of the cost over a whole frame.
+fn depth_channel_by_table(lut: &[u8; LUT_MM + 1], d: f32) -> u8 {
+    let mm = (d * 1000.0).round();
+    if mm >= 1.0 && mm <= LUT_MM as f32 {
+        lut[mm as usize]
+    } else {
+        0
+    }
+}
+
+fn depth_table() -> &'static [u8; LUT_MM + 1] {
+    static TABLE: std::sync::OnceLock<[u8; LUT_MM + 1]> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| std::array::from_fn(|mm| depth_channel(mm as f32 / 1000.0)))
+}
+
+/// Bilinear sample of the four neighbours, rounded to a byte as OpenCV's 8-bit resize does
+/// (the model was trained on those bytes), scaled to 0..1.
+#[inline(always)]
+fn bilinear(a: f32, b: f32, c: f32, d: f32, fx: f32, fy: f32) -> f32 {
+    let top = a + (b - a) * fx;
+    let bottom = c + (d - c) * fx;
+    (top + (bottom - top) * fy).round() / 255.0
+}
+
 /// Input tensor (1 × C × S × S, row-major) for an rgb8 image and, for 4-channel models,
 /// aligned depth in metres (NaN where there is none).
 pub fn tensor(
@@ -129,37 +157,48 @@ pub fn tensor(
         (i0, i1, (src - i0 as f64) as f32)
     };
     let xs: Vec<_> = (0..cw).map(|x| axis(x, cw, width)).collect();
-    let depth8: Option<Vec<u8>> = depth_m
-        .filter(|_| channels == 4)
-        .map(|d| d.iter().map(|&v| depth_channel(v)).collect());
+    let depth8: Option<Vec<u8>> = depth_m.filter(|_| channels == 4).map(|d| {
+        let lut = depth_table();
+        d.iter().map(|&v| depth_channel_by_table(lut, v)).collect()
+    });
+    let w = width as usize;
     for y in 0..ch {
         let (y0, y1, fy) = axis(y, ch, height);
-        let row = (y + lb.top) as usize * s;
+        let (r0, r1) = (y0 * w, y1 * w);
+        let row = (y + lb.top) as usize * s + lb.left as usize;
         for (x, &(x0, x1, fx)) in xs.iter().enumerate() {
-            let at = row + x + lb.left as usize;
-            let sample = |c: &dyn Fn(usize) -> f32| -> f32 {
-                let a = c(y0 * width as usize + x0);
-                let b = c(y0 * width as usize + x1);
-                let cc = c(y1 * width as usize + x0);
-                let d = c(y1 * width as usize + x1);
-                let top = a + (b - a) * fx;
-                let bottom = cc + (d - cc) * fx;
-                // OpenCV rounds 8-bit results; the model was trained on those bytes.
-                (top + (bottom - top) * fy).round() / 255.0
+            let at = row + x;
+            let (i00, i01, i10, i11) = (r0 + x0, r0 + x1, r1 + x0, r1 + x1);
+            let channel = |k: usize| {
+                bilinear(
+                    rgb[i00 * 3 + k] as f32,
+                    rgb[i01 * 3 + k] as f32,
+                    rgb[i10 * 3 + k] as f32,
+                    rgb[i11 * 3 + k] as f32,
+                    fx,
+                    fy,
+                )
             };
-            let r = sample(&|i| rgb[i * 3] as f32);
-            let g = sample(&|i| rgb[i * 3 + 1] as f32);
-            let b = sample(&|i| rgb[i * 3 + 2] as f32);
-            if channels == 3 {
-                out[at] = r;
-                out[plane + at] = g;
-                out[2 * plane + at] = b;
-            } else {
-                let d8 = depth8.as_ref().expect("checked above");
-                out[at] = b;
-                out[plane + at] = g;
-                out[2 * plane + at] = r;
-                out[3 * plane + at] = sample(&|i| d8[i] as f32);
+            let (r, g, b) = (channel(0), channel(1), channel(2));
+            match &depth8 {
+                None => {
+                    out[at] = r;
+                    out[plane + at] = g;
+                    out[2 * plane + at] = b;
+                }
+                Some(d8) => {
+                    out[at] = b;
+                    out[plane + at] = g;
+                    out[2 * plane + at] = r;
+                    out[3 * plane + at] = bilinear(
+                        d8[i00] as f32,
+                        d8[i01] as f32,
+                        d8[i10] as f32,
+                        d8[i11] as f32,
+                        fx,
+                        fy,
+                    );
+                }
             }
         }
     }
@@ -169,6 +208,31 @@ pub fn tensor(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_depth_table_gives_the_bytes_of_the_formula() {
+        let lut = depth_table();
+        let mut d = -0.01f32;
+        while d < 0.32 {
+            assert_eq!(depth_channel_by_table(lut, d), depth_channel(d), "{d}");
+            d += 0.000_037;
+        }
+        for d in [
+            f32::NAN,
+            f32::INFINITY,
+            -0.0,
+            0.0,
+            0.0004,
+            0.0005,
+            0.2995,
+            0.3,
+            0.3004,
+            0.3005,
+            9.0,
+        ] {
+            assert_eq!(depth_channel_by_table(lut, d), depth_channel(d), "{d}");
+        }
+    }
 
     #[test]
     fn a_vga_image_lands_in_the_middle_of_the_square() {
