@@ -53,6 +53,8 @@ pub struct Detector {
     size: u32,
     channels: usize,
     names: Vec<String>,
+    /// Whether the names came from the model's metadata (not made up as `class_<i>`).
+    named: bool,
     pub config: DecodeConfig,
 }
 
@@ -97,6 +99,7 @@ impl Detector {
         let (pred, proto) = (&model.outputs()[0].shape, &model.outputs()[1].shape);
         let classes = (!names.is_empty()).then_some(names.len());
         let kind = yolo::layout(pred, proto, classes).map_err(|e| layout(e.to_string()))?;
+        let named = !names.is_empty();
         let names = if names.is_empty() {
             let n = match kind {
                 yolo::Layout::Anchors { classes, .. } => classes,
@@ -110,6 +113,7 @@ impl Detector {
             size: shape[2] as u32,
             channels: shape[1] as usize,
             names,
+            named,
             model,
             config,
         })
@@ -117,6 +121,11 @@ impl Detector {
 
     pub fn names(&self) -> &[String] {
         &self.names
+    }
+
+    /// Whether the model's metadata named its classes (else they read `class_<i>`).
+    pub fn has_class_names(&self) -> bool {
+        self.named
     }
 
     /// 4 for RGB-D models.

@@ -211,12 +211,33 @@ fn since_origin(ctx: &Context<'_>) -> Duration {
     Duration::from_nanos(ctx.now_ns().max(0) as u64)
 }
 
+/// The classes the node publishes, in StrawberryDetection's class-id order.
+pub const CLASSES: [&str; 3] = ["ripe", "unripe", "affected"];
+
+/// The model must name its classes, and name them as StrawberryDetection numbers them: the
+/// node publishes the model's class index as the message's class id.
+fn check_classes(path: &str, detector: &Detector) -> anyhow::Result<()> {
+    if !detector.has_class_names() {
+        anyhow::bail!(
+            "model {path} has no class names in its metadata (the 'names' entry an ultralytics export writes); the node needs them to publish {CLASSES:?} as class ids 0, 1, 2"
+        );
+    }
+    if detector.names() != CLASSES {
+        anyhow::bail!(
+            "model {path} has the classes {:?}; the node publishes the class index as StrawberryDetection's class id, which is {CLASSES:?} in this order",
+            detector.names()
+        );
+    }
+    Ok(())
+}
+
 impl DetectorNode {
     /// Loads the model named by `params.model` (validated parameters).
     pub fn new(params: Params) -> anyhow::Result<Self> {
         params.validate().map_err(anyhow::Error::msg)?;
         let detector = Detector::load(&params.model, params.decode_config())
             .with_context(|| format!("loading the model (parameter model = {})", params.model))?;
+        check_classes(&params.model, &detector)?;
         tracing::info!(
             "model {} ({} channels, {}x{} input, classes {:?})",
             params.model,
