@@ -1,5 +1,8 @@
-//! Perception evaluation on seeded simulated test scenes the training never saw (training
-//! used `sim_export --seed 1`; this defaults to seed 1000), printing ours beside the thesis's:
+//! Perception evaluation on seeded simulated test scenes the training never saw, printing ours
+//! beside the thesis's. Seeds have roles: 1 (and 2) trained the models (`sim_export`), 1000 is
+//! the validation worlds (the deployed model's training stage was chosen there), 3000, the
+//! default, the test worlds: as many scenes as hold 500 berries, with 95 % bootstrap
+//! intervals over scenes (mAP, and the paired RGB-D − RGB difference) and over berries (RMSE):
 //!
 //! - Table 6.1: AP per class (confidence ≥ 0.8, mask IoU 0.50:0.05:0.75), RGB vs RGB-D;
 //! - Table 6.2: mAP, and COCO mask mAP@[.50:.95];
@@ -10,7 +13,8 @@
 //! `perception_eval bench` prints the speed figures: detector end to end (an Image message in →
 //! the StrawberryDetectionArray CDR bytes out) and widest-region crops per second.
 //!
-//!     cargo run --release -p perception_eval -- tables --scenes 60
+//!     cargo run --release -p perception_eval -- tables
+//!     cargo run --release -p perception_eval -- tables --seed 1000 --out target/validation
 //!     cargo run --release -p perception_eval -- bench --frames 50
 
 mod figures;
@@ -58,12 +62,17 @@ struct Models {
 
 #[derive(clap::Args, Debug, Clone)]
 struct Scenes {
-    /// Seed of the test worlds (the training export used seed 1).
-    #[arg(long, default_value_t = 1000)]
+    /// Seed of the test worlds. Seeds have roles: 1 trained the models (`sim_export --seed 1`),
+    /// 1000 is validation (the deployed model's training stage was chosen on it), 3000 is the
+    /// test set reported once.
+    #[arg(long, default_value_t = TEST_SEED)]
     seed: u64,
-    /// Test scenes (one world and one view each).
-    #[arg(long, default_value_t = 60)]
+    /// At least this many test scenes (one world and one view each)...
+    #[arg(long, default_value_t = 0)]
     scenes: u32,
+    /// ...and at least this many ground-truth berries in them.
+    #[arg(long, default_value_t = 500)]
+    min_berries: u32,
     #[arg(long, default_value_t = 3)]
     plants_per_row: u32,
     #[arg(long, default_value_t = 0.3)]
@@ -90,7 +99,7 @@ enum Command {
         models: Models,
         #[arg(long, default_value_t = 40)]
         frames: u32,
-        #[arg(long, default_value_t = 1000)]
+        #[arg(long, default_value_t = TEST_SEED)]
         seed: u64,
         /// Python with ultralytics (`.venv-train/bin/python`): also time the same ONNX models
         /// through ultralytics' own predictor on the same frames and print our speed as a ratio.
@@ -98,6 +107,11 @@ enum Command {
         python: Option<PathBuf>,
     },
 }
+
+/// The test worlds' seed (see [`Scenes::seed`]).
+const TEST_SEED: u64 = 3000;
+/// Bootstrap resamples of the test scenes for the 95 % intervals.
+const RESAMPLES: usize = 1000;
 
 /// One ground-truth berry of a test scene.
 struct GtBerry {
@@ -122,11 +136,12 @@ fn render_scenes(s: &Scenes) -> anyhow::Result<Vec<Scene>> {
         ..Default::default()
     };
     params.validate().map_err(anyhow::Error::msg)?;
-    let bar = indicatif::ProgressBar::new(s.scenes as u64).with_message("rendering test scenes");
+    let bar = indicatif::ProgressBar::new_spinner().with_message("rendering test scenes");
     let mut rng = StdRng::seed_from_u64(s.seed);
     let mut scenes = Vec::new();
     let mut world = 0u64;
-    while scenes.len() < s.scenes as usize {
+    let berries = |scenes: &[Scene]| scenes.iter().map(|sc| sc.truths.len()).sum::<usize>();
+    while scenes.len() < s.scenes as usize || berries(&scenes) < s.min_berries as usize {
         let world_seed = s.seed.wrapping_mul(1_000_003).wrapping_add(world);
         world += 1;
         let mut sim = Sim::new(world_seed, &params)?;
@@ -246,6 +261,75 @@ fn truths_of(scenes: &[Scene]) -> Vec<Truth> {
         .collect()
 }
 
+/// The 95 % percentile interval of bootstrap values.
+fn interval(mut values: Vec<f64>) -> [f64; 2] {
+    values.retain(|v| v.is_finite());
+    if values.is_empty() {
+        return [f64::NAN, f64::NAN];
+    }
+    values.sort_by(f64::total_cmp);
+    let at = |q: f64| values[((values.len() - 1) as f64 * q).round() as usize];
+    [at(0.025), at(0.975)]
+}
+
+/// Bootstrap resamples of `n` scenes (with replacement), seeded.
+fn resamples(n: usize, seed: u64) -> Vec<Vec<usize>> {
+    let mut rng = StdRng::seed_from_u64(seed ^ 0xb0_0757);
+    (0..RESAMPLES)
+        .map(|_| (0..n).map(|_| rng.random_range(0..n)).collect())
+        .collect()
+}
+
+/// Table 6.2's mAP (thesis AP per class, averaged over the classes present) on each resample
+/// of the scenes: the matching is done once, each resample only re-ranks.
+fn map_per_resample(m: &Matcher<'_>, picks: &[Vec<usize>]) -> Vec<f64> {
+    let tables: Vec<Vec<vision::metrics::ApTable>> = (0..3)
+        .map(|c| {
+            vision::metrics::THESIS_IOUS
+                .iter()
+                .map(|&iou| m.outcomes(c, iou, THESIS_MIN_SCORE, usize::MAX))
+                .collect()
+        })
+        .collect();
+    picks
+        .iter()
+        .map(|images| {
+            let aps: Vec<f64> = tables
+                .iter()
+                .filter_map(|per_iou| {
+                    let v: Option<Vec<f64>> = per_iou
+                        .iter()
+                        .map(|t| t.ap(images, vision::metrics::Integration::AllPoints))
+                        .collect();
+                    v.map(|v| v.iter().sum::<f64>() / v.len() as f64)
+                })
+                .collect();
+            aps.iter().sum::<f64>() / aps.len().max(1) as f64
+        })
+        .collect()
+}
+
+/// The 95 % interval of the widest-region RMSE over berries resampled with replacement.
+fn rmse_interval(pairs: &[([f64; 2], [f64; 2])], size: f64, seed: u64) -> [f64; 2] {
+    if pairs.is_empty() {
+        return [f64::NAN, f64::NAN];
+    }
+    let mut rng = StdRng::seed_from_u64(seed ^ 0x5e_5e);
+    let n = pairs.len();
+    interval(
+        (0..RESAMPLES)
+            .map(|_| {
+                let sample: Vec<_> = (0..n).map(|_| pairs[rng.random_range(0..n)]).collect();
+                widest_rmse(&sample, size).unwrap_or(f64::NAN)
+            })
+            .collect(),
+    )
+}
+
+fn ci(c: [f64; 2]) -> String {
+    format!("[{:.3}, {:.3}]", c[0], c[1])
+}
+
 fn fmt(v: Option<f64>) -> String {
     v.map_or("  -  ".into(), |v| format!("{v:.3}"))
 }
@@ -313,14 +397,19 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
     let mut regressor =
         Regressor::load(&models.regressor).context("the widest-region regressor")?;
 
-    let mut summary =
-        serde_json::json!({"seed": s.seed, "scenes": scenes.len(), "berries": truths.len()});
+    let mut summary = serde_json::json!({
+        "seed": s.seed, "scenes": scenes.len(), "berries": truths.len(),
+        "occlusion": s.occlusion, "light": s.light, "plants_per_row": s.plants_per_row,
+    });
     println!("\nTable 6.1 — AP per class (confidence >= 0.8, mask IoU 0.50:0.05:0.75)");
     println!("                 ripe   unripe affected |  thesis (Simulated): ripe unripe");
     let thesis_ap = [[0.82, 0.79], [0.94, 0.89], [0.94, 0.89]];
     let mut maps = Vec::new();
+    let picks = resamples(scenes.len(), s.seed);
+    let mut boot: Vec<Vec<f64>> = Vec::new();
     for (k, d) in detected.iter().enumerate() {
         let m = Matcher::new(&d.predictions, &truths);
+        boot.push(map_per_resample(&m, &picks));
         let aps: Vec<Option<f64>> = (0..3).map(|c| m.thesis_ap(c)).collect();
         let valid: Vec<f64> = aps.iter().flatten().copied().collect();
         let map = valid.iter().sum::<f64>() / valid.len().max(1) as f64;
@@ -349,27 +438,45 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
             &confusion,
         )?;
         summary[d.name.as_str()] = serde_json::json!({
-            "ap": aps, "map": map, "coco_mask_map": coco_map, "confusion": confusion,
+            "ap": aps, "map": map, "map_ci95": interval(boot[k].clone()),
+            "coco_mask_map": coco_map, "confusion": confusion,
             "seconds_per_frame": d.seconds_per_frame,
         });
     }
+    let map_ci: Vec<[f64; 2]> = boot.iter().map(|b| interval(b.clone())).collect();
+    // RGB-D minus RGB on the same resamples: the like-for-like comparison's paired interval.
+    let paired = interval(boot[1].iter().zip(&boot[0]).map(|(d, r)| d - r).collect());
+    summary["rgbd_minus_rgb_map"] = serde_json::json!({
+        "mean": maps[1].0 - maps[0].0, "ci95": paired,
+    });
     println!(
-        "\nTable 6.2 — mAP                     ours   thesis (Simulated) | COCO mask mAP@[.50:.95]"
+        "\nTable 6.2 — mAP (95 % bootstrap interval over scenes, {RESAMPLES} resamples)    thesis (Simulated) | COCO mask mAP@[.50:.95]"
     );
     println!(
-        "  MaskRCNN   -> RGB model           {:.3}  0.81               | {:.3}",
-        maps[0].0, maps[0].1
+        "  MaskRCNN   -> RGB model           {:.3} {}  0.81   | {:.3}",
+        maps[0].0,
+        ci(map_ci[0]),
+        maps[0].1
     );
     println!(
-        "  MaskRCNN-D -> RGB-D model         {:.3}  0.92               | {:.3}",
-        maps[1].0, maps[1].1
+        "  MaskRCNN-D -> RGB-D model         {:.3} {}  0.92   | {:.3}",
+        maps[1].0,
+        ci(map_ci[1]),
+        maps[1].1
     );
     if let Some(m) = maps.get(2) {
         println!(
-            "  RGB-D deployed (longer training)  {:.3}  0.92               | {:.3}",
-            m.0, m.1
+            "  RGB-D deployed (longer training)  {:.3} {}  0.92   | {:.3}",
+            m.0,
+            ci(map_ci[2]),
+            m.1
         );
     }
+    println!(
+        "  RGB-D - RGB, paired on the same resamples: {:+.3} {}",
+        maps[1].0 - maps[0].0,
+        ci(paired)
+    );
 
     // Table 6.3: ground-truth masks and boxes.
     let gt_berries: Vec<WidestCase<'_>> = scenes
@@ -388,9 +495,17 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
         "\nTable 6.3 — widest-region RMSE standalone (ground-truth masks), px of a 224 x 224 crop, {} berries",
         gt_berries.len()
     );
-    println!("              ours     thesis (Simulated)");
-    println!("  ContourMax  {}   12.47", fmt(c63));
-    println!("  regressor   {}   10.21 (VGG-WSCNN)", fmt(r63));
+    let (c63_ci, r63_ci) = (
+        rmse_interval(&contour, size, s.seed),
+        rmse_interval(&learned, size, s.seed),
+    );
+    println!("              ours     95 % interval      thesis (Simulated)");
+    println!("  ContourMax  {}   {}   12.47", fmt(c63), ci(c63_ci));
+    println!(
+        "  regressor   {}   {}   10.21 (VGG-WSCNN)",
+        fmt(r63),
+        ci(r63_ci)
+    );
 
     // Table 6.4: detections (confidence >= 0.8) matched to the ground truth at IoU >= 0.5.
     println!(
@@ -424,8 +539,16 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
             }
         }
         let (c, r) = widest_errors(&scenes, &matched, &mut regressor)?;
-        pipes.push((widest_rmse(&c, size), matched.len()));
-        pipes.push((widest_rmse(&r, size), matched.len()));
+        pipes.push((
+            widest_rmse(&c, size),
+            matched.len(),
+            rmse_interval(&c, size, s.seed),
+        ));
+        pipes.push((
+            widest_rmse(&r, size),
+            matched.len(),
+            rmse_interval(&r, size, s.seed),
+        ));
     }
     let names = [
         "RGB + ContourMax",
@@ -443,22 +566,25 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
         thesis_64[2],
         thesis_64[3],
     ];
-    for (k, (name, (rmse, n))) in names.iter().zip(&pipes).enumerate() {
+    for (k, (name, (rmse, n, interval))) in names.iter().zip(&pipes).enumerate() {
         println!(
-            "  Pipe {} {:<28} {}  (thesis {:.2}; {} berries)",
+            "  Pipe {} {:<28} {} {}  (thesis {:.2}; {} berries)",
             k + 1,
             name,
             fmt(*rmse),
+            ci(*interval),
             thesis_64[k],
             n
         );
     }
-    summary["table_6_3"] =
-        serde_json::json!({"contour_max": c63, "regressor": r63, "berries": gt_berries.len()});
+    summary["table_6_3"] = serde_json::json!({
+        "contour_max": c63, "contour_max_ci95": c63_ci,
+        "regressor": r63, "regressor_ci95": r63_ci, "berries": gt_berries.len(),
+    });
     summary["table_6_4"] = serde_json::json!(
         pipes
             .iter()
-            .map(|(r, n)| serde_json::json!({"rmse": r, "berries": n}))
+            .map(|(r, n, c)| serde_json::json!({"rmse": r, "ci95": c, "berries": n}))
             .collect::<Vec<_>>()
     );
     let path = out.join("perception_eval.json");
@@ -524,6 +650,7 @@ fn bench(
     let scenes = render_scenes(&Scenes {
         seed,
         scenes: frames.min(10),
+        min_berries: 0,
         plants_per_row: 3,
         occlusion: 0.3,
         light: 1.0,

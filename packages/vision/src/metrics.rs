@@ -123,6 +123,56 @@ impl<'a> Matcher<'a> {
         Some(integrate(&curve, integration))
     }
 
+    /// What [`Self::average_precision`] needs, per image: its kept predictions of `class` as
+    /// (score, true positive) and its truths of the class. Matching never crosses images, so
+    /// the AP of any multiset of images (a bootstrap resample) follows from this table alone.
+    pub fn outcomes(
+        &self,
+        class: usize,
+        iou: f64,
+        min_score: f32,
+        max_per_image: usize,
+    ) -> ApTable {
+        let mut per_image: std::collections::BTreeMap<usize, (Vec<(f32, bool)>, usize)> =
+            Default::default();
+        for t in self.truths.iter().filter(|t| t.class == class) {
+            per_image.entry(t.image).or_default().1 += 1;
+        }
+        let mut order: Vec<usize> = (0..self.predictions.len())
+            .filter(|&i| {
+                self.predictions[i].class == class && self.predictions[i].score >= min_score
+            })
+            .collect();
+        order.sort_by(|&a, &b| {
+            self.predictions[b]
+                .score
+                .total_cmp(&self.predictions[a].score)
+        });
+        let mut count: std::collections::HashMap<usize, usize> = Default::default();
+        order.retain(|&i| {
+            let n = count.entry(self.predictions[i].image).or_default();
+            *n += 1;
+            *n <= max_per_image
+        });
+        let mut taken = vec![false; self.truths.len()];
+        for &i in &order {
+            let best = self.overlaps[i]
+                .iter()
+                .filter(|(t, o)| !taken[*t] && self.truths[*t].class == class && *o >= iou)
+                .max_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some(&(t, _)) = best {
+                taken[t] = true;
+            }
+            let p = &self.predictions[i];
+            per_image
+                .entry(p.image)
+                .or_default()
+                .0
+                .push((p.score, best.is_some()));
+        }
+        ApTable { per_image }
+    }
+
     /// Thesis AP of a class: mean over [`THESIS_IOUS`] at confidence ≥ 0.8.
     pub fn thesis_ap(&self, class: usize) -> Option<f64> {
         mean(THESIS_IOUS.iter().map(|&t| {
@@ -177,6 +227,48 @@ impl<'a> Matcher<'a> {
             }
         }
         m
+    }
+}
+
+/// Per-image detection outcomes of one class at one IoU threshold ([`Matcher::outcomes`]).
+#[derive(Debug, Clone)]
+pub struct ApTable {
+    per_image: std::collections::BTreeMap<usize, (Vec<(f32, bool)>, usize)>,
+}
+
+impl ApTable {
+    /// The images it knows (with a truth or a prediction of the class).
+    pub fn images(&self) -> impl Iterator<Item = usize> + '_ {
+        self.per_image.keys().copied()
+    }
+
+    /// AP over `images`, a multiset (an image drawn twice counts twice); None without truths.
+    pub fn ap(&self, images: &[usize], integration: Integration) -> Option<f64> {
+        let mut scored: Vec<(f32, bool)> = Vec::new();
+        let mut gts = 0usize;
+        for i in images {
+            if let Some((preds, n)) = self.per_image.get(i) {
+                scored.extend_from_slice(preds);
+                gts += n;
+            }
+        }
+        if gts == 0 {
+            return None;
+        }
+        scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let (mut tp, mut fp) = (0usize, 0usize);
+        let curve: Vec<(f64, f64)> = scored
+            .iter()
+            .map(|&(_, hit)| {
+                if hit {
+                    tp += 1;
+                } else {
+                    fp += 1;
+                }
+                (tp as f64 / gts as f64, tp as f64 / (tp + fp) as f64)
+            })
+            .collect();
+        Some(integrate(&curve, integration))
     }
 }
 
@@ -303,6 +395,48 @@ mod tests {
         let m = Matcher::new(&low, &truths);
         assert_eq!(m.thesis_ap(0), Some(0.5));
         assert!((m.coco_ap(0).unwrap() - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_outcome_table_gives_the_matchers_ap_and_counts_resampled_images() {
+        // Image 0: a hit (0.9) and a false positive (0.95) over one truth; image 1: a miss.
+        let truths = vec![
+            Truth {
+                image: 0,
+                class: 0,
+                mask: square(0, 0, 10),
+            },
+            Truth {
+                image: 1,
+                class: 0,
+                mask: square(0, 0, 10),
+            },
+        ];
+        let preds = vec![
+            Prediction {
+                image: 0,
+                class: 0,
+                score: 0.9,
+                mask: square(0, 0, 10),
+            },
+            Prediction {
+                image: 0,
+                class: 0,
+                score: 0.95,
+                mask: square(40, 40, 10),
+            },
+        ];
+        let m = Matcher::new(&preds, &truths);
+        let table = m.outcomes(0, 0.5, 0.0, usize::MAX);
+        let direct = m.average_precision(0, 0.5, 0.0, usize::MAX, Integration::AllPoints);
+        assert_eq!(table.ap(&[0, 1], Integration::AllPoints), direct);
+        assert_eq!(direct, Some(0.25));
+        // Image 0 alone: recall 1 at precision 1/2; image 1 alone: no hit at all.
+        assert_eq!(table.ap(&[0], Integration::AllPoints), Some(0.5));
+        assert_eq!(table.ap(&[1], Integration::AllPoints), Some(0.0));
+        // Image 0 twice is image 0 again (same ratios); an image without the class: None.
+        assert_eq!(table.ap(&[0, 0], Integration::AllPoints), Some(0.5));
+        assert_eq!(table.ap(&[7], Integration::AllPoints), None);
     }
 
     #[test]
