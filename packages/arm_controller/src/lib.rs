@@ -9,13 +9,15 @@
 //!
 //! The node owns the loop and the clock: each tick it calls [`TrajectoryServer::poll`],
 //! commands [`TrajectoryServer::setpoint`], then reports the measured state with
-//! [`TrajectoryServer::update`].
+//! [`TrajectoryServer::update`]. [`TrajectoryCore`] is the same without the action server:
+//! it answers goals through [`GoalReplies`], so a component can give them to its context.
 
 pub mod messages;
 
 use interfaces::builtin_interfaces::msg::Time;
 use interfaces::control_msgs::action::{
-    FollowJointTrajectory, FollowJointTrajectory_Goal, FollowJointTrajectory_Result,
+    FollowJointTrajectory, FollowJointTrajectory_Feedback, FollowJointTrajectory_Goal,
+    FollowJointTrajectory_Result,
 };
 use interfaces::trajectory_msgs::msg::JointTrajectory;
 use node_runtime::{ActionEvent, ActionServer, GoalId, Node, NodeParams};
@@ -75,9 +77,49 @@ pub enum Source {
     Stream,
 }
 
+/// Where a [`TrajectoryCore`] sends its answers about goals: the action server itself
+/// ([`TrajectoryServer`]), or a component's context.
+pub trait GoalReplies {
+    fn accept(&mut self, id: &GoalId, stamp: &Time) -> Result<(), Error>;
+    fn reject(&mut self, id: &GoalId, stamp: &Time) -> Result<(), Error>;
+    fn feedback(&mut self, id: &GoalId, feedback: FollowJointTrajectory_Feedback);
+    fn succeed(&mut self, id: &GoalId, result: FollowJointTrajectory_Result);
+    fn abort(&mut self, id: &GoalId, result: FollowJointTrajectory_Result);
+    fn canceled(&mut self, id: &GoalId, result: FollowJointTrajectory_Result);
+}
+
+/// Answers that cannot be sent are logged by the server and the goal's client times out:
+/// the controller goes on either way (only accept and reject stop a goal from starting).
+impl GoalReplies for ActionServer<FollowJointTrajectory> {
+    fn accept(&mut self, id: &GoalId, stamp: &Time) -> Result<(), Error> {
+        Ok(ActionServer::accept(self, id, stamp.clone())?)
+    }
+    fn reject(&mut self, id: &GoalId, stamp: &Time) -> Result<(), Error> {
+        Ok(ActionServer::reject(self, id, stamp.clone())?)
+    }
+    fn feedback(&mut self, id: &GoalId, feedback: FollowJointTrajectory_Feedback) {
+        let _ = self.publish_feedback(id, feedback);
+    }
+    fn succeed(&mut self, id: &GoalId, result: FollowJointTrajectory_Result) {
+        let _ = ActionServer::succeed(self, id, result);
+    }
+    fn abort(&mut self, id: &GoalId, result: FollowJointTrajectory_Result) {
+        let _ = ActionServer::abort(self, id, result);
+    }
+    fn canceled(&mut self, id: &GoalId, result: FollowJointTrajectory_Result) {
+        let _ = ActionServer::canceled(self, id, result);
+    }
+}
+
 /// The FollowJointTrajectory server and command-topic handler of one arm.
 pub struct TrajectoryServer {
     server: ActionServer<FollowJointTrajectory>,
+    core: TrajectoryCore,
+}
+
+/// A [`TrajectoryServer`] without its action server: goals come in as events, answers go out
+/// through a [`GoalReplies`].
+pub struct TrajectoryCore {
     controller: Controller,
     execution: Execution,
     source: Source,
@@ -101,9 +143,102 @@ impl TrajectoryServer {
         positions: &[f64],
     ) -> Result<Self, Error> {
         let server = node.action_server::<FollowJointTrajectory>(name)?;
-        let execution = controller.hold(positions)?;
         Ok(TrajectoryServer {
             server,
+            core: TrajectoryCore::new(controller, positions)?,
+        })
+    }
+
+    /// Streamed commands stop the arm when none came for `seconds` (0 = never).
+    pub fn with_command_timeout(mut self, seconds: f64) -> Self {
+        self.core.set_command_timeout(seconds);
+        self
+    }
+
+    pub fn set_command_timeout(&mut self, seconds: f64) {
+        self.core.set_command_timeout(seconds);
+    }
+
+    /// Feedback at most this often (s).
+    pub fn with_feedback_period(mut self, seconds: f64) -> Self {
+        self.core.feedback_period = seconds.max(0.0);
+        self
+    }
+
+    pub fn controller(&self) -> &Controller {
+        self.core.controller()
+    }
+
+    /// New limits or tolerances; the running trajectory goes on under the old ones.
+    pub fn set_controller(&mut self, controller: Controller) {
+        self.core.set_controller(controller);
+    }
+
+    pub fn source(&self) -> Source {
+        self.core.source()
+    }
+
+    pub fn execution(&self) -> &Execution {
+        self.core.execution()
+    }
+
+    pub fn core(&self) -> &TrajectoryCore {
+        &self.core
+    }
+
+    /// Abort the active goal (with `reason`) or stop the stream, and hold `positions`.
+    pub fn hold(&mut self, positions: &[f64], reason: &str) -> Result<(), Error> {
+        self.core.hold(positions, reason, &mut self.server)
+    }
+
+    /// Serve goal and cancel requests (call once per tick). `now` is the controller clock
+    /// (seconds), `stamp` the same as a ROS time.
+    pub fn poll(&mut self, now: f64, stamp: Time) -> Result<(), Error> {
+        for event in self.server.poll(stamp.clone()) {
+            self.core.on_event(event, now, &stamp, &mut self.server)?;
+        }
+        self.server.expire(32);
+        Ok(())
+    }
+
+    /// A streamed command (JTC's topic interface): replaces whatever runs, preempting an
+    /// action goal. A refused one is logged and counted; the arm goes on as it was.
+    pub fn command(&mut self, trajectory: JointTrajectory, now: f64) -> Result<(), Error> {
+        self.core.command(trajectory, now, &mut self.server)
+    }
+
+    /// The state to command at `now`.
+    pub fn setpoint(&self, now: f64) -> State {
+        self.core.setpoint(now)
+    }
+
+    /// Report the measured state at `now`: feedback, results, and the streamed-command
+    /// watchdog. Returns true when the watchdog stopped the arm on this call.
+    pub fn update(
+        &mut self,
+        now: f64,
+        positions: &[f64],
+        velocities: &[f64],
+    ) -> Result<bool, Error> {
+        self.core
+            .update(now, positions, velocities, &mut self.server)
+    }
+
+    /// Streamed commands refused, and watchdog stops, so far.
+    pub fn refused_commands(&self) -> u64 {
+        self.core.refused_commands
+    }
+
+    pub fn watchdog_stops(&self) -> u64 {
+        self.core.watchdog_stops
+    }
+}
+
+impl TrajectoryCore {
+    /// Holding `positions` (controller joint order).
+    pub fn new(controller: Controller, positions: &[f64]) -> Result<Self, Error> {
+        let execution = controller.hold(positions)?;
+        Ok(TrajectoryCore {
             controller,
             execution,
             source: Source::Hold,
@@ -116,20 +251,8 @@ impl TrajectoryServer {
         })
     }
 
-    /// Streamed commands stop the arm when none came for `seconds` (0 = never).
-    pub fn with_command_timeout(mut self, seconds: f64) -> Self {
-        self.command_timeout = seconds.max(0.0);
-        self
-    }
-
     pub fn set_command_timeout(&mut self, seconds: f64) {
         self.command_timeout = seconds.max(0.0);
-    }
-
-    /// Feedback at most this often (s).
-    pub fn with_feedback_period(mut self, seconds: f64) -> Self {
-        self.feedback_period = seconds.max(0.0);
-        self
     }
 
     pub fn controller(&self) -> &Controller {
@@ -150,9 +273,14 @@ impl TrajectoryServer {
     }
 
     /// Abort the active goal (with `reason`) or stop the stream, and hold `positions`.
-    pub fn hold(&mut self, positions: &[f64], reason: &str) -> Result<(), Error> {
+    pub fn hold(
+        &mut self,
+        positions: &[f64],
+        reason: &str,
+        replies: &mut dyn GoalReplies,
+    ) -> Result<(), Error> {
         if let Source::Goal(id) = self.source {
-            let _ = self.server.abort(
+            replies.abort(
                 &id,
                 FollowJointTrajectory_Result {
                     error_code: FollowJointTrajectory_Result::INVALID_GOAL,
@@ -165,10 +293,16 @@ impl TrajectoryServer {
         Ok(())
     }
 
-    /// Serve goal and cancel requests (call once per tick). `now` is the controller clock
-    /// (seconds), `stamp` the same as a ROS time.
-    pub fn poll(&mut self, now: f64, stamp: Time) -> Result<(), Error> {
-        for event in self.server.poll(stamp.clone()) {
+    /// A goal or a cancel request. `now` is the controller clock (seconds), `stamp` the
+    /// same as a ROS time.
+    pub fn on_event(
+        &mut self,
+        event: ActionEvent<FollowJointTrajectory_Goal>,
+        now: f64,
+        stamp: &Time,
+        replies: &mut dyn GoalReplies,
+    ) -> Result<(), Error> {
+        {
             match event {
                 ActionEvent::Goal { id, goal } => {
                     match self.controller.validate_goal_at(
@@ -180,10 +314,10 @@ impl TrajectoryServer {
                             for w in plan.warnings() {
                                 tracing::warn!("trajectory goal: {w}");
                             }
-                            self.server.accept(&id, stamp.clone())?;
+                            replies.accept(&id, stamp)?;
                             let preempted = self.execution.replace(plan, now);
                             if let (Source::Goal(old), Some(result)) = (self.source, preempted) {
-                                let _ = self.server.abort(&old, result);
+                                replies.abort(&old, result);
                             }
                             self.source = Source::Goal(id);
                         }
@@ -194,7 +328,7 @@ impl TrajectoryServer {
                                 rejection.error_code,
                                 rejection.message
                             );
-                            self.server.reject(&id, stamp.clone())?;
+                            replies.reject(&id, stamp)?;
                         }
                     }
                 }
@@ -206,23 +340,27 @@ impl TrajectoryServer {
                                 ..Default::default()
                             }
                         });
-                        let _ = self.server.canceled(&id, result);
+                        replies.canceled(&id, result);
                         self.source = Source::Hold;
                         tracing::info!("trajectory goal canceled: holding");
                     } else {
                         // Not executing (already ended): end it canceled all the same.
-                        let _ = self.server.canceled(&id, Default::default());
+                        replies.canceled(&id, Default::default());
                     }
                 }
             }
         }
-        self.server.expire(32);
         Ok(())
     }
 
     /// A streamed command (JTC's topic interface): replaces whatever runs, preempting an
     /// action goal. A refused one is logged and counted; the arm goes on as it was.
-    pub fn command(&mut self, trajectory: JointTrajectory, now: f64) -> Result<(), Error> {
+    pub fn command(
+        &mut self,
+        trajectory: JointTrajectory,
+        now: f64,
+        replies: &mut dyn GoalReplies,
+    ) -> Result<(), Error> {
         let goal = FollowJointTrajectory_Goal {
             trajectory,
             ..Default::default()
@@ -234,7 +372,7 @@ impl TrajectoryServer {
             Ok(plan) => {
                 let preempted = self.execution.replace(plan, now);
                 if let (Source::Goal(old), Some(result)) = (self.source, preempted) {
-                    let _ = self.server.abort(&old, result);
+                    replies.abort(&old, result);
                 }
                 self.source = Source::Stream;
                 self.last_command = Some(now);
@@ -263,6 +401,7 @@ impl TrajectoryServer {
         now: f64,
         positions: &[f64],
         velocities: &[f64],
+        replies: &mut dyn GoalReplies,
     ) -> Result<bool, Error> {
         if self.source == Source::Stream
             && self.command_timeout > 0.0
@@ -288,12 +427,12 @@ impl TrajectoryServer {
                     && now - self.last_feedback >= self.feedback_period
                 {
                     self.last_feedback = now;
-                    let _ = self.server.publish_feedback(&id, *feedback);
+                    replies.feedback(&id, *feedback);
                 }
             }
             Status::Succeeded(result) => match self.source {
                 Source::Goal(id) => {
-                    let _ = self.server.succeed(&id, result);
+                    replies.succeed(&id, result);
                     self.source = Source::Hold;
                 }
                 Source::Stream => self.source = Source::Hold,
@@ -302,7 +441,7 @@ impl TrajectoryServer {
             Status::Aborted(result) => {
                 tracing::warn!("trajectory aborted: {}", result.error_string);
                 if let Source::Goal(id) = self.source {
-                    let _ = self.server.abort(&id, result);
+                    replies.abort(&id, result);
                 }
                 self.source = Source::Hold;
             }
