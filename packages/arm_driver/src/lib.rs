@@ -7,6 +7,8 @@
 //! [`EmulatedArm`] is the arm without hardware: a position servo with feed-forward velocity,
 //! a first-order lag and the URDF's velocity and position limits.
 
+pub mod node;
+
 /// A backend's failure.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BackendError {
