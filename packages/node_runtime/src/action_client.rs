@@ -153,6 +153,17 @@ where
         mapping: ServiceMapping,
     ) -> Result<Self, RuntimeError> {
         let resolved = node.resolve(name);
+        Self::on_ros_node(node.ros_node(), &resolved, mapping)
+    }
+
+    /// As [`Self::with_mapping`] on a ros2-client node, `resolved` already resolved (a
+    /// component's port).
+    pub fn on_ros_node(
+        ros_node: &mut ros2_client::Node,
+        resolved: &str,
+        mapping: ServiceMapping,
+    ) -> Result<Self, RuntimeError> {
+        let resolved = resolved.to_owned();
         let ros_name =
             Name::parse(&resolved).map_err(|e| RuntimeError::Name(format!("{resolved}: {e:?}")))?;
         let mut parts = A::TYPE_NAME.split('/');
@@ -168,8 +179,7 @@ where
             feedback_subscription: QosClass::Reliable.profile(),
             status_subscription: QosClass::ActionStatus.profile(),
         };
-        let inner = node
-            .ros_node()
+        let inner = ros_node
             .create_action_client::<A::Goal, A::Result, A::Feedback>(
                 mapping,
                 &ros_name,

@@ -63,6 +63,8 @@ pub trait Component {
 pub struct Context<'a> {
     now_ns: i64,
     emitted: &'a mut Vec<Emitted>,
+    /// The driver's counter for the ids of goals the component sends.
+    goals_sent: &'a mut u64,
 }
 
 /// What a component emitted, not yet serialized: a message on an output, or an answer to an
@@ -77,6 +79,41 @@ pub enum Emitted {
         goal: GoalId,
         reply: ActionReply,
     },
+    Client {
+        client: usize,
+        goal: GoalId,
+        request: ClientRequest,
+    },
+}
+
+/// What a component asks of another node's action server.
+pub enum ClientRequest {
+    SendGoal(Box<dyn Any + Send>),
+    Cancel,
+}
+
+/// What became of a goal the component sent ([`Context::send_goal`]).
+#[derive(Debug, Clone)]
+pub enum ClientEvent<A: RosAction> {
+    Accepted,
+    Rejected,
+    /// No answer from the server within the client's goal timeout.
+    TimedOut,
+    Feedback(A::Feedback),
+    /// The server's answer to a cancel request (`action_msgs/CancelGoal` return code).
+    CancelAnswered(i8),
+    /// The goal ended with this status and result.
+    Done {
+        status: i8,
+        result: A::Result,
+    },
+}
+
+/// One [`ClientEvent`] of one goal.
+#[derive(Debug, Clone)]
+pub struct ClientUpdate<A: RosAction> {
+    pub goal: GoalId,
+    pub event: ClientEvent<A>,
 }
 
 /// A component's answer about one goal of one of its action servers.
@@ -109,8 +146,12 @@ impl ActionReply {
 }
 
 impl<'a> Context<'a> {
-    pub fn new(now_ns: i64, emitted: &'a mut Vec<Emitted>) -> Self {
-        Context { now_ns, emitted }
+    pub fn new(now_ns: i64, emitted: &'a mut Vec<Emitted>, goals_sent: &'a mut u64) -> Self {
+        Context {
+            now_ns,
+            emitted,
+            goals_sent,
+        }
     }
 
     /// The component's clock: wall time, ROS sim time, or the harness's mock clock.
@@ -165,7 +206,49 @@ impl<'a> Context<'a> {
         let result = Box::new(result);
         self.reply(server, goal, ActionReply::End { status, result });
     }
+
+    /// Sends `goal` to the action server behind `client`; its answers come back as inputs
+    /// ([`ClientUpdate`]) under the id returned. Ids count up per driver, so a replay gives
+    /// the same ones.
+    pub fn send_goal<A: RosAction>(
+        &mut self,
+        client: ActionClientPort<A>,
+        goal: A::Goal,
+    ) -> GoalId {
+        *self.goals_sent += 1;
+        let mut id = [0u8; 16];
+        id[..8].copy_from_slice(&self.goals_sent.to_le_bytes());
+        id[8..].copy_from_slice(b"goal-ids");
+        self.emitted.push(Emitted::Client {
+            client: client.index,
+            goal: id,
+            request: ClientRequest::SendGoal(Box::new(goal)),
+        });
+        id
+    }
+
+    /// Asks the server to cancel a goal sent through `client`.
+    pub fn cancel_goal<A: RosAction>(&mut self, client: ActionClientPort<A>, goal: GoalId) {
+        self.emitted.push(Emitted::Client {
+            client: client.index,
+            goal,
+            request: ClientRequest::Cancel,
+        });
+    }
 }
+
+/// A typed handle on one declared action client.
+pub struct ActionClientPort<A> {
+    index: usize,
+    _type: PhantomData<fn(A)>,
+}
+
+impl<A> Clone for ActionClientPort<A> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<A> Copy for ActionClientPort<A> {}
 
 /// A typed handle on one declared action server.
 pub struct ActionPort<A> {
@@ -238,11 +321,32 @@ impl<I> ActionServerPort<I> {
     }
 }
 
-/// A component's topics and action servers, each with its type and QoS class.
+type Connect<I> =
+    Box<dyn Fn(&mut dyn Endpoints, &str) -> Result<Box<dyn ClientDriver<I>>, RuntimeError> + Send>;
+type EncodeGoal = Box<dyn Fn(&(dyn Any + Send)) -> Option<Vec<u8>> + Send>;
+type WrapUpdate<I> = Box<dyn Fn(Box<dyn Any>) -> Option<I> + Send>;
+
+pub struct ActionClientSpec<I> {
+    pub name: String,
+    pub type_name: &'static str,
+    connect: Connect<I>,
+    encode_goal: EncodeGoal,
+    update: WrapUpdate<I>,
+}
+
+impl<I> ActionClientSpec<I> {
+    /// A sent goal as CDR (for captured outputs).
+    pub fn encode_goal(&self, goal: &(dyn Any + Send)) -> Option<Vec<u8>> {
+        (self.encode_goal)(goal)
+    }
+}
+
+/// A component's topics and actions, each with its type and QoS class.
 pub struct Ports<I> {
     inputs: Vec<InputPort<I>>,
     outputs: Vec<OutputPort>,
     action_servers: Vec<ActionServerPort<I>>,
+    action_clients: Vec<ActionClientSpec<I>>,
 }
 
 impl<I> Default for Ports<I> {
@@ -251,6 +355,7 @@ impl<I> Default for Ports<I> {
             inputs: Vec::new(),
             outputs: Vec::new(),
             action_servers: Vec::new(),
+            action_clients: Vec::new(),
         }
     }
 }
@@ -354,6 +459,79 @@ impl<I: 'static> Ports<I> {
 
     pub fn action_servers(&self) -> &[ActionServerPort<I>] {
         &self.action_servers
+    }
+
+    /// A client of another node's action `name` (our servers' request mapping); goals go out
+    /// through [`Context::send_goal`], what becomes of them comes back as `wrap(update)`.
+    pub fn action_client<A: RosAction + 'static>(
+        &mut self,
+        name: &str,
+        wrap: fn(ClientUpdate<A>) -> I,
+    ) -> ActionClientPort<A>
+    where
+        A::Goal: ros2_client::Message,
+        A::Result: ros2_client::Message,
+        A::Feedback: ros2_client::Message,
+    {
+        self.action_clients.push(ActionClientSpec {
+            name: name.to_owned(),
+            type_name: A::TYPE_NAME,
+            connect: Box::new(move |endpoints, resolved| {
+                let mut made = None;
+                endpoints.with_node(&mut |node, _| {
+                    made = Some(crate::ActionClient::<A>::on_ros_node(
+                        node,
+                        resolved,
+                        ros2_client::ServiceMapping::Enhanced,
+                    )?);
+                    Ok(())
+                })?;
+                let client =
+                    made.ok_or_else(|| RuntimeError::Dds(format!("{resolved} not made")))?;
+                Ok(Box::new(TypedClient {
+                    client,
+                    wrap,
+                    remote: Default::default(),
+                    last: Default::default(),
+                    cancel_told: Default::default(),
+                }) as Box<dyn ClientDriver<I>>)
+            }),
+            encode_goal: Box::new(|goal| {
+                goal.downcast_ref::<A::Goal>()
+                    .and_then(|g| interfaces::cdr::to_vec(g).ok())
+            }),
+            update: Box::new(move |update| {
+                update.downcast::<ClientUpdate<A>>().ok().map(|u| wrap(*u))
+            }),
+        });
+        ActionClientPort {
+            index: self.action_clients.len() - 1,
+            _type: PhantomData,
+        }
+    }
+
+    pub fn action_clients(&self) -> &[ActionClientSpec<I>] {
+        &self.action_clients
+    }
+
+    /// What became of a goal sent through the client `name`, as the component takes it.
+    pub fn client_update(&self, name: &str, update: Box<dyn Any>) -> Option<I> {
+        self.action_clients
+            .iter()
+            .find(|p| p.name == name)
+            .and_then(|p| (p.update)(update))
+    }
+
+    pub(crate) fn connect(
+        &self,
+        endpoints: &mut dyn Endpoints,
+        resolved: &[String],
+    ) -> Result<Vec<Box<dyn ClientDriver<I>>>, RuntimeError> {
+        self.action_clients
+            .iter()
+            .zip(resolved)
+            .map(|(p, name)| (p.connect)(endpoints, name))
+            .collect()
     }
 
     /// A goal or a cancel request for the action server `name`, as the component takes it;
@@ -573,5 +751,111 @@ impl<A: RosAction, I> ActionDriver<I> for TypedActionServer<A, I> {
 
     fn expire(&mut self) {
         self.server.expire(100);
+    }
+}
+
+/// One action client over DDS: local goal ids (the component's) mapped to the client's.
+pub(crate) trait ClientDriver<I> {
+    fn request(&mut self, goal: GoalId, request: ClientRequest) -> Result<(), String>;
+    /// What changed since the last poll, as the component's inputs.
+    fn poll(&mut self) -> Vec<I>;
+}
+
+struct TypedClient<A: RosAction, I>
+where
+    A::Goal: ros2_client::Message,
+    A::Result: ros2_client::Message,
+    A::Feedback: ros2_client::Message,
+{
+    client: crate::ActionClient<A>,
+    wrap: fn(ClientUpdate<A>) -> I,
+    /// Local id -> the client's id.
+    remote: std::collections::BTreeMap<GoalId, GoalId>,
+    last: std::collections::BTreeMap<GoalId, crate::GoalState>,
+    cancel_told: std::collections::BTreeSet<GoalId>,
+}
+
+impl<A: RosAction, I> ClientDriver<I> for TypedClient<A, I>
+where
+    A::Goal: ros2_client::Message,
+    A::Result: ros2_client::Message,
+    A::Feedback: ros2_client::Message,
+{
+    fn request(&mut self, goal: GoalId, request: ClientRequest) -> Result<(), String> {
+        match request {
+            ClientRequest::SendGoal(g) => {
+                let g = *g
+                    .downcast::<A::Goal>()
+                    .map_err(|_| format!("a goal that is not {}'s", A::TYPE_NAME))?;
+                let remote = self.client.send_goal(g).map_err(|e| e.to_string())?;
+                self.remote.insert(goal, remote);
+                self.last.insert(goal, crate::GoalState::Pending);
+                Ok(())
+            }
+            ClientRequest::Cancel => match self.remote.get(&goal) {
+                Some(remote) => self.client.cancel(remote).map_err(|e| e.to_string()),
+                None => Err("a cancel for a goal this client does not know".into()),
+            },
+        }
+    }
+
+    fn poll(&mut self) -> Vec<I> {
+        use crate::GoalState;
+        if let Err(e) = self.client.poll() {
+            tracing::warn!("action client {}: {e}", self.client.name());
+        }
+        let mut out = Vec::new();
+        let mut ended = Vec::new();
+        for (&local, &remote) in &self.remote {
+            let mut emit = |event| out.push((self.wrap)(ClientUpdate { goal: local, event }));
+            let before = self.last.get(&local).copied().unwrap_or(GoalState::Pending);
+            let now = self.client.state(&remote).unwrap_or(GoalState::TimedOut);
+            let was_accepted = matches!(before, GoalState::Active(_) | GoalState::Done(_));
+            if matches!(now, GoalState::Active(_) | GoalState::Done(_)) && !was_accepted {
+                emit(ClientEvent::Accepted);
+            }
+            for f in self.client.take_feedback(&remote) {
+                emit(ClientEvent::Feedback(f));
+            }
+            if let Some(code) = self.client.cancel_response(&remote)
+                && self.cancel_told.insert(local)
+            {
+                emit(ClientEvent::CancelAnswered(code));
+            }
+            // Over: refused, timed out, or ended with its result in hand (a status may say
+            // SUCCEEDED before the result has come: the goal is kept until it does).
+            let over = match now {
+                GoalState::Rejected => {
+                    emit(ClientEvent::Rejected);
+                    true
+                }
+                GoalState::TimedOut => {
+                    emit(ClientEvent::TimedOut);
+                    true
+                }
+                GoalState::Done(status) => match self.client.result(&remote) {
+                    Some((_, result)) => {
+                        emit(ClientEvent::Done {
+                            status,
+                            result: result.clone(),
+                        });
+                        true
+                    }
+                    None => false,
+                },
+                _ => false,
+            };
+            self.last.insert(local, now);
+            if over {
+                ended.push((local, remote));
+            }
+        }
+        for (local, remote) in ended {
+            self.client.forget(&remote);
+            self.remote.remove(&local);
+            self.last.remove(&local);
+            self.cancel_told.remove(&local);
+        }
+        out
     }
 }

@@ -9,7 +9,9 @@ use std::time::{Duration, Instant};
 use mio::{Events, Interest, Poll, Token};
 
 use crate::clock::to_nanos;
-use crate::component::{ActionDriver, Component, Context, Emitted, InputSource, OutputSink};
+use crate::component::{
+    ActionDriver, ClientDriver, Component, Context, Emitted, InputSource, OutputSink,
+};
 use crate::param_services::ParamServices;
 use crate::{Node, RuntimeError, TransientErrors};
 
@@ -24,6 +26,9 @@ pub struct Executor<C: Component> {
     outputs: Vec<Box<dyn OutputSink>>,
     actions: Vec<Box<dyn ActionDriver<C::Input>>>,
     action_names: Vec<String>,
+    clients: Vec<Box<dyn ClientDriver<C::Input>>>,
+    client_names: Vec<String>,
+    goals_sent: u64,
     topics: Vec<String>,
     input_topics: Vec<String>,
     services: Option<ParamServices<C::Params>>,
@@ -57,6 +62,12 @@ impl<C: Component> Executor<C> {
         let mut inputs = ports.subscribe(&mut node, &input_names)?;
         let outputs = ports.advertise(&mut node, &output_names)?;
         let actions = ports.serve(&mut node, &action_names)?;
+        let client_names: Vec<String> = ports
+            .action_clients()
+            .iter()
+            .map(|p| node.resolve(&p.name))
+            .collect();
+        let clients = ports.connect(&mut node, &client_names)?;
         let poll = Poll::new().map_err(|e| RuntimeError::Dds(format!("poll: {e}")))?;
         for (i, input) in inputs.iter_mut().enumerate() {
             poll.registry()
@@ -72,6 +83,9 @@ impl<C: Component> Executor<C> {
             outputs,
             actions,
             action_names,
+            clients,
+            client_names,
+            goals_sent: 0,
             topics: output_names,
             input_topics: input_names,
             services,
@@ -98,8 +112,11 @@ impl<C: Component> Executor<C> {
             self.spin_once();
         }
         let now = to_nanos(&self.node.now());
-        self.component
-            .on_shutdown(&mut Context::new(now, &mut self.emitted));
+        self.component.on_shutdown(&mut Context::new(
+            now,
+            &mut self.emitted,
+            &mut self.goals_sent,
+        ));
         self.send();
         Ok(self.component)
     }
@@ -127,12 +144,20 @@ impl<C: Component> Executor<C> {
         let stamp = self.node.now();
         let now = to_nanos(&stamp);
         let emitted = &mut self.emitted;
+        let goals_sent = &mut self.goals_sent;
         let mut took = false;
+        for client in &mut self.clients {
+            for update in client.poll() {
+                took = true;
+                self.component
+                    .on_input(update, &mut Context::new(now, emitted, goals_sent));
+            }
+        }
         for action in &mut self.actions {
             for event in action.poll(stamp.clone()) {
                 took = true;
                 self.component
-                    .on_input(event, &mut Context::new(now, emitted));
+                    .on_input(event, &mut Context::new(now, emitted, goals_sent));
             }
         }
         for (i, input) in self.inputs.iter_mut().enumerate() {
@@ -140,7 +165,8 @@ impl<C: Component> Executor<C> {
                 match message {
                     Ok(m) => {
                         took = true;
-                        self.component.on_input(m, &mut Context::new(now, emitted));
+                        self.component
+                            .on_input(m, &mut Context::new(now, emitted, goals_sent));
                     }
                     Err(e) => {
                         let what = format!("undecodable message on {}", self.input_topics[i]);
@@ -150,12 +176,14 @@ impl<C: Component> Executor<C> {
             }
         }
         if took {
-            self.component.on_step(&mut Context::new(now, emitted));
+            self.component
+                .on_step(&mut Context::new(now, emitted, goals_sent));
         }
         if let Some(t) = self.next_tick
             && Instant::now() >= t
         {
-            self.component.on_tick(&mut Context::new(now, emitted));
+            self.component
+                .on_tick(&mut Context::new(now, emitted, goals_sent));
             let period = self.component.tick_period().unwrap_or(SERVICE_PERIOD);
             self.next_tick = Some((t + period).max(Instant::now()));
         }
@@ -182,6 +210,15 @@ impl<C: Component> Executor<C> {
                 } => {
                     let what = format!("{} {}", self.action_names[server], reply.kind());
                     let result = self.actions[server].reply(goal, reply, stamp.clone());
+                    self.errors.check(&what, result);
+                }
+                Emitted::Client {
+                    client,
+                    goal,
+                    request,
+                } => {
+                    let what = format!("action client {}", self.client_names[client]);
+                    let result = self.clients[client].request(goal, request);
                     self.errors.check(&what, result);
                 }
             }

@@ -37,6 +37,7 @@ pub struct Harness<C: Component> {
     next_tick_ns: Option<i64>,
     emitted: Vec<Emitted>,
     captured: Vec<TopicMessage>,
+    goals_sent: u64,
     /// Outputs that did not serialize as their port's type (a component bug).
     pub unencodable: u64,
 }
@@ -53,6 +54,7 @@ impl<C: Component> Harness<C> {
             next_tick_ns,
             emitted: Vec::new(),
             captured: Vec::new(),
+            goals_sent: 0,
             unencodable: 0,
         }
     }
@@ -73,8 +75,11 @@ impl<C: Component> Harness<C> {
     pub fn advance_to(&mut self, time_ns: i64) {
         while let Some(tick) = self.next_tick_ns.filter(|t| *t <= time_ns) {
             self.now_ns = self.now_ns.max(tick);
-            self.component
-                .on_tick(&mut Context::new(self.now_ns, &mut self.emitted));
+            self.component.on_tick(&mut Context::new(
+                self.now_ns,
+                &mut self.emitted,
+                &mut self.goals_sent,
+            ));
             self.capture();
             self.next_tick_ns = self
                 .component
@@ -93,7 +98,7 @@ impl<C: Component> Harness<C> {
             Some(Err(e)) => return Fed::Undecodable(e),
             Some(Ok(input)) => input,
         };
-        let mut ctx = Context::new(self.now_ns, &mut self.emitted);
+        let mut ctx = Context::new(self.now_ns, &mut self.emitted, &mut self.goals_sent);
         self.component.on_input(input, &mut ctx);
         self.component.on_step(&mut ctx);
         self.capture();
@@ -137,7 +142,32 @@ impl<C: Component> Harness<C> {
         let Some(input) = self.component.ports().action_event(action, event) else {
             return Fed::NotAnInput;
         };
-        let mut ctx = Context::new(self.now_ns, &mut self.emitted);
+        let mut ctx = Context::new(self.now_ns, &mut self.emitted, &mut self.goals_sent);
+        self.component.on_input(input, &mut ctx);
+        self.component.on_step(&mut ctx);
+        self.capture();
+        Fed::Taken
+    }
+
+    /// What became of a goal the component sent through its action client `action`: the
+    /// server's answer as the component would get it over DDS. Goals the component sends are
+    /// captured as `<action>/send_goal` (the goal's CDR) and cancels as `<action>/cancel_goal`
+    /// (the goal id).
+    pub fn feed_client<A: RosAction + 'static>(
+        &mut self,
+        action: &str,
+        time_ns: i64,
+        update: crate::component::ClientUpdate<A>,
+    ) -> Fed {
+        self.advance_to(time_ns);
+        let Some(input) = self
+            .component
+            .ports()
+            .client_update(action, Box::new(update))
+        else {
+            return Fed::NotAnInput;
+        };
+        let mut ctx = Context::new(self.now_ns, &mut self.emitted, &mut self.goals_sent);
         self.component.on_input(input, &mut ctx);
         self.component.on_step(&mut ctx);
         self.capture();
@@ -146,8 +176,11 @@ impl<C: Component> Harness<C> {
 
     /// The node stopping: [`Component::on_shutdown`] at the current time.
     pub fn shutdown(&mut self) {
-        self.component
-            .on_shutdown(&mut Context::new(self.now_ns, &mut self.emitted));
+        self.component.on_shutdown(&mut Context::new(
+            self.now_ns,
+            &mut self.emitted,
+            &mut self.goals_sent,
+        ));
         self.capture();
     }
 
@@ -211,6 +244,29 @@ impl<C: Component> Harness<C> {
                         time_ns: self.now_ns,
                         cdr,
                     })
+                }
+                Emitted::Client {
+                    client,
+                    goal,
+                    request,
+                } => {
+                    let port = &ports.action_clients()[client];
+                    match request {
+                        crate::component::ClientRequest::SendGoal(g) => {
+                            port.encode_goal(g.as_ref()).map(|cdr| TopicMessage {
+                                topic: format!("{}/send_goal", port.name),
+                                type_name: port.type_name.to_owned(),
+                                time_ns: self.now_ns,
+                                cdr,
+                            })
+                        }
+                        crate::component::ClientRequest::Cancel => Some(TopicMessage {
+                            topic: format!("{}/cancel_goal", port.name),
+                            type_name: port.type_name.to_owned(),
+                            time_ns: self.now_ns,
+                            cdr: goal.to_vec(),
+                        }),
+                    }
                 }
             };
             match captured {
@@ -394,5 +450,76 @@ mod tests {
             .map(|x| (x.topic.as_str(), x.time_ns))
             .collect();
         assert_eq!(order, [("in", 1), ("out", 1), ("in", 2), ("out", 3)]);
+    }
+
+    /// Sends an Inspect goal per input; says how each goal ended.
+    struct Asker {
+        ports: Ports<AskerIn>,
+        client: crate::component::ActionClientPort<Inspect>,
+        out: Output<RosString>,
+    }
+
+    enum AskerIn {
+        Go,
+        Update(crate::component::ClientUpdate<Inspect>),
+    }
+
+    impl Component for Asker {
+        type Params = Params;
+        type Input = AskerIn;
+        fn ports(&self) -> &Ports<AskerIn> {
+            &self.ports
+        }
+        fn on_input(&mut self, input: AskerIn, ctx: &mut Context<'_>) {
+            match input {
+                AskerIn::Go => {
+                    let id = ctx.send_goal(self.client, Default::default());
+                    ctx.publish(
+                        self.out,
+                        RosString {
+                            data: format!("sent {}", id[0]),
+                        },
+                    );
+                }
+                AskerIn::Update(u) => {
+                    if let crate::component::ClientEvent::Done { status, .. } = u.event {
+                        let data = format!("goal {} ended {status}", u.goal[0]);
+                        ctx.publish(self.out, RosString { data });
+                    }
+                }
+            }
+        }
+    }
+
+    use interfaces::strawberry_interfaces::action::Inspect;
+
+    #[test]
+    fn goals_sent_are_captured_and_their_answers_fed_back() {
+        let mut ports = Ports::default();
+        ports.input("/go", QosClass::Reliable, |_: RosString| AskerIn::Go);
+        let client = ports.action_client::<Inspect>("/inspect", AskerIn::Update);
+        let out = ports.output("/out", QosClass::Reliable);
+        let mut h = Harness::new(Asker { ports, client, out }, 0);
+        h.feed_message("/go", 10, &RosString::default());
+        h.feed_message("/go", 20, &RosString::default());
+        let sent = h.take_outputs();
+        let topics: Vec<&str> = sent.iter().map(|m| m.topic.as_str()).collect();
+        assert_eq!(
+            topics,
+            ["/inspect/send_goal", "/out", "/inspect/send_goal", "/out"]
+        );
+        assert_eq!(text(&sent[3]), "sent 2", "ids count up per driver");
+        let mut id = [0u8; 16];
+        id[0] = 2;
+        id[8..].copy_from_slice(b"goal-ids");
+        let update = crate::component::ClientUpdate::<Inspect> {
+            goal: id,
+            event: crate::component::ClientEvent::Done {
+                status: 4,
+                result: Default::default(),
+            },
+        };
+        assert!(matches!(h.feed_client("/inspect", 30, update), Fed::Taken));
+        assert_eq!(text(&h.take_outputs()[0]), "goal 2 ended 4");
     }
 }

@@ -517,3 +517,152 @@ fn a_component_over_dds_takes_inputs_and_sets_before_the_reply() {
     assert_eq!(executor.component().gain, 3.0);
     answer(&mut executor, "6");
 }
+
+/// Sends an Inspect goal for every number that comes in, cancels on "cancel", and publishes
+/// what becomes of its goals.
+struct Asker {
+    ports: node_runtime::Ports<AskerInput>,
+    inspect: node_runtime::component::ActionClientPort<
+        interfaces::strawberry_interfaces::action::Inspect,
+    >,
+    said: node_runtime::Output<interfaces::std_msgs::msg::String>,
+    sent: Vec<node_runtime::GoalId>,
+}
+
+enum AskerInput {
+    Say(interfaces::std_msgs::msg::String),
+    Inspect(
+        node_runtime::component::ClientUpdate<interfaces::strawberry_interfaces::action::Inspect>,
+    ),
+}
+
+impl node_runtime::Component for Asker {
+    type Params = node_runtime::NoParams;
+    type Input = AskerInput;
+    fn ports(&self) -> &node_runtime::Ports<AskerInput> {
+        &self.ports
+    }
+    fn on_input(&mut self, input: AskerInput, ctx: &mut node_runtime::Context<'_>) {
+        use node_runtime::component::ClientEvent;
+        let text = match input {
+            AskerInput::Say(m) if m.data == "cancel" => {
+                for id in &self.sent {
+                    ctx.cancel_goal(self.inspect, *id);
+                }
+                return;
+            }
+            AskerInput::Say(m) => {
+                let goal = interfaces::strawberry_interfaces::action::Inspect_Goal {
+                    track_ids: vec![m.data.parse().unwrap_or(0)],
+                    ..Default::default()
+                };
+                self.sent.push(ctx.send_goal(self.inspect, goal));
+                return;
+            }
+            AskerInput::Inspect(u) => match u.event {
+                ClientEvent::Accepted => "accepted".to_string(),
+                ClientEvent::Rejected => "rejected".to_string(),
+                ClientEvent::TimedOut => "timed out".to_string(),
+                ClientEvent::Feedback(f) => format!("feedback {}", f.track_id),
+                ClientEvent::CancelAnswered(code) => format!("cancel answered {code}"),
+                ClientEvent::Done { status, result } => {
+                    format!("done {status} {}", result.message)
+                }
+            },
+        };
+        ctx.publish(self.said, interfaces::std_msgs::msg::String { data: text });
+    }
+}
+
+#[test]
+fn a_component_sends_goals_and_hears_what_becomes_of_them() {
+    use interfaces::std_msgs::msg::String as RosString;
+    use interfaces::strawberry_interfaces::action::{Inspect, Inspect_Feedback, Inspect_Result};
+    use node_runtime::ActionEvent;
+    let node = plain_node("asker");
+    let mut ports = node_runtime::Ports::default();
+    ports.input("/say", QosClass::Reliable, AskerInput::Say);
+    let inspect = ports.action_client::<Inspect>("/test_inspect", AskerInput::Inspect);
+    let said = ports.output("/said", QosClass::Reliable);
+    let asker = Asker {
+        ports,
+        inspect,
+        said,
+        sent: Vec::new(),
+    };
+    let mut executor = node_runtime::Executor::new(node, asker).unwrap();
+
+    let mut peer = plain_node("inspect_server_peer");
+    let mut server = peer.action_server::<Inspect>("/test_inspect").unwrap();
+    let say = peer
+        .publisher::<RosString>("/say", QosClass::Reliable)
+        .unwrap();
+    let heard = peer
+        .subscription::<RosString>("/said", QosClass::Reliable)
+        .unwrap();
+    // The server: goal 1 gets feedback and succeeds; goal 2 runs until canceled.
+    let mut running = Vec::new();
+    let mut log: Vec<String> = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut step = 0;
+    let mut last_say: Option<Instant> = None;
+    while Instant::now() < deadline {
+        executor.spin_once();
+        for event in server.poll(peer.now()) {
+            match event {
+                ActionEvent::Goal { id, goal } => {
+                    server.accept(&id, peer.now()).unwrap();
+                    if goal.track_ids == [1] {
+                        let fb = Inspect_Feedback {
+                            track_id: 1,
+                            ..Default::default()
+                        };
+                        server.publish_feedback(&id, fb).unwrap();
+                        let result = Inspect_Result {
+                            message: "one".into(),
+                            ..Default::default()
+                        };
+                        server.succeed(&id, result).unwrap();
+                    } else {
+                        running.push(id);
+                    }
+                }
+                ActionEvent::Cancel { id } => {
+                    let result = Inspect_Result {
+                        message: "stopped".into(),
+                        ..Default::default()
+                    };
+                    server.canceled(&id, result).unwrap();
+                }
+            }
+        }
+        while let Ok(Some((m, _))) = heard.take() {
+            log.push(m.data);
+        }
+        // Say "1" until it is answered, then "2", then "cancel" once 2 runs.
+        let (word, done) = match step {
+            0 => ("1", log.iter().any(|l| l.starts_with("done 4 one"))),
+            1 => ("2", !running.is_empty()),
+            2 => (
+                "cancel",
+                log.iter().any(|l| l.starts_with("done 5 stopped")),
+            ),
+            _ => break,
+        };
+        if done {
+            step += 1;
+            last_say = None;
+        } else if last_say.is_none_or(|t| t.elapsed() > Duration::from_millis(500)) {
+            say.publish(RosString { data: word.into() }).unwrap();
+            last_say = Some(Instant::now());
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert_eq!(step, 3, "{log:?}");
+    assert!(log.iter().any(|l| l == "accepted"), "{log:?}");
+    assert!(log.iter().any(|l| l == "feedback 1"), "{log:?}");
+    assert!(
+        log.iter().any(|l| l.starts_with("cancel answered 0")),
+        "{log:?}"
+    );
+}
