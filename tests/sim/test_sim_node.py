@@ -812,8 +812,8 @@ def test_sensors_keep_publishing_after_regenerate(regenerated):
 def test_live_parameters_take_effect_when_set(live):
     """`ros2 param set /sim ...`: the camera noise, the JPEG quality and the compressed copies
     change from the next frame; the world (seed, plants, light...) is read-only and a set of it
-    is refused with the reason. (rate_factor and the trajectory tolerances: the pace tests and
-    the arm tests below.)"""
+    is refused with the reason. (rate_factor and the trajectory tolerances are live too, by the
+    same code path, but not observed here yet.)"""
     def frames(topic, typ, n):
         sub = live.subscribe(topic, typ, QOS_SENSOR)
         got = sub.wait(n + 1, FIRST_TIMEOUT, what=topic)
