@@ -260,3 +260,66 @@ fn the_same_run_twice_is_the_same_to_the_byte() {
     };
     assert_eq!(run(), run());
 }
+
+/// The other live parameters, each set on a running driver and seen in its next steps.
+#[test]
+fn every_live_parameter_changes_the_next_steps() {
+    let set = |rig: &mut Rig, change: &dyn Fn(&mut Params)| {
+        let mut p = rig.h.component().params().clone();
+        change(&mut p);
+        rig.h.set_params(&p).unwrap();
+    };
+    // tolerance: a 10 cm tolerance ends the goal ~10 cm short of it.
+    let mut rig = Rig::new(Params::default());
+    set(&mut rig, &|p| p.tolerance = 0.10);
+    rig.send(1, goal(1.0, "odom"));
+    rig.run(8.0);
+    assert_eq!(rig.ended(1).unwrap().0, "succeeded");
+    assert!(rig.pose.x < 0.95, "stopped at {}", rig.pose.x);
+
+    // stall_timeout: a blocked base is given up after 1 s instead of 3 s.
+    let mut rig = Rig::new(Params::default());
+    rig.blocked = true;
+    set(&mut rig, &|p| p.stall_timeout = 1.0);
+    rig.send(1, goal(2.0, "odom"));
+    rig.run(1.6);
+    let (_, r) = rig.ended(1).expect("aborted within 1.6 s");
+    assert_eq!(r.error_code, codes::BLOCKED);
+
+    // odom_timeout: silence of 0.3 s is tolerated with a 1 s timeout.
+    let mut rig = Rig::new(Params::default());
+    set(&mut rig, &|p| p.odom_timeout = 1.0);
+    rig.send(1, goal(2.0, "odom"));
+    rig.run(0.5);
+    rig.silent = true;
+    rig.run(0.6);
+    assert!(rig.ended(1).is_none(), "aborted after 0.6 s of silence");
+    rig.run(0.6);
+    assert_eq!(rig.ended(1).unwrap().1.error_code, codes::NO_ODOMETRY);
+
+    // aisle: a goal outside the new aisle is refused.
+    let mut rig = Rig::new(Params::default());
+    set(&mut rig, &|p| p.aisle = vec![-1.0, -1.7, 1.0, -0.9]);
+    rig.send(1, goal(2.0, "odom"));
+    assert_eq!(rig.ended(1).unwrap().1.error_code, codes::OUTSIDE_AISLE);
+
+    // max_acceleration: the driver brakes for it, v = sqrt(2 a 0.9 d): 0.5 m before the goal
+    // at most 0.42 m/s with 0.2 m/s², 0.67 with the default 0.5.
+    let speed_half_a_metre_out = |a: Option<f64>| {
+        let mut rig = Rig::new(Params::default());
+        if let Some(a) = a {
+            set(&mut rig, &move |p| p.max_acceleration = a);
+        }
+        rig.send(1, goal(3.0, "odom"));
+        while rig.pose.x < 2.5 {
+            rig.run(0.02);
+            assert!(rig.now < START + 30_000_000_000, "never got there");
+        }
+        rig.last_speed()
+    };
+    let (gentle, default) = (
+        speed_half_a_metre_out(Some(0.2)),
+        speed_half_a_metre_out(None),
+    );
+    assert!(gentle <= 0.43 && default > 0.6, "{gentle} vs {default} m/s");
+}
