@@ -237,7 +237,7 @@ impl<A: RosAction> ActionServer<A> {
     pub fn publish_feedback(&self, id: &GoalId, feedback: A::Feedback) -> Result<(), RuntimeError> {
         self.feedback
             .publish(A::feedback_message(*id, feedback))
-            .map_err(|e| RuntimeError::Dds(format!("{} feedback: {e:?}", self.name)))
+            .map_err(|e| crate::dds_call(format!("{} feedback", self.name), e.forget_data()))
     }
 
     /// Whether a cancel was asked for this goal.

@@ -130,8 +130,8 @@ fn status_code(s: GoalStatusEnum) -> i8 {
     s as i8
 }
 
-fn dds(what: &str, e: impl std::fmt::Debug) -> RuntimeError {
-    RuntimeError::Dds(format!("{what}: {e:?}"))
+fn dds(what: &str, e: impl std::error::Error + Send + Sync + 'static) -> RuntimeError {
+    crate::dds_call(what, e)
 }
 
 impl<A: RosAction> ActionClient<A>

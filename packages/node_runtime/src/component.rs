@@ -637,7 +637,7 @@ impl dyn Endpoints + '_ {
         self.with_topic(resolved, qos, T::DDS_TYPE_NAME, &mut |node, topic| {
             let s = node
                 .create_subscription::<T>(topic, Some(qos.profile()))
-                .map_err(|e| RuntimeError::Dds(format!("subscription {resolved}: {e:?}")))?;
+                .map_err(|e| crate::dds_call(format!("subscription {resolved}"), e))?;
             made = Some(s);
             Ok(())
         })?;
@@ -653,7 +653,7 @@ impl dyn Endpoints + '_ {
         self.with_topic(resolved, qos, T::DDS_TYPE_NAME, &mut |node, topic| {
             let p = node
                 .create_publisher::<T>(topic, Some(qos.profile()))
-                .map_err(|e| RuntimeError::Dds(format!("publisher {resolved}: {e:?}")))?;
+                .map_err(|e| crate::dds_call(format!("publisher {resolved}"), e))?;
             made = Some(p);
             Ok(())
         })?;

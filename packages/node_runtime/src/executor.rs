@@ -68,11 +68,17 @@ impl<C: Component> Executor<C> {
             .map(|p| node.resolve(&p.name))
             .collect();
         let clients = ports.connect(&mut node, &client_names)?;
-        let poll = Poll::new().map_err(|e| RuntimeError::Dds(format!("poll: {e}")))?;
+        let poll = Poll::new().map_err(|source| RuntimeError::Io {
+            what: "the readiness poll".into(),
+            source,
+        })?;
         for (i, input) in inputs.iter_mut().enumerate() {
             poll.registry()
                 .register(input.source(), Token(i), Interest::READABLE)
-                .map_err(|e| RuntimeError::Dds(format!("waiting on {}: {e}", input_names[i])))?;
+                .map_err(|source| RuntimeError::Io {
+                    what: format!("waiting on {}", input_names[i]),
+                    source,
+                })?;
         }
         let services = node.take_param_services();
         let next_tick = component.tick_period().map(|p| Instant::now() + p);

@@ -44,6 +44,17 @@ pub use ros2_client::{Publisher, Subscription};
 pub use service::{DualServer, RequestId, ServiceServer};
 pub use transient::TransientErrors;
 
+/// A failed DDS or ROS 2 call as a [`RuntimeError::DdsCall`] that keeps its error.
+pub(crate) fn dds_call(
+    what: impl Into<String>,
+    source: impl std::error::Error + Send + Sync + 'static,
+) -> RuntimeError {
+    RuntimeError::DdsCall {
+        what: what.into(),
+        source: Box::new(source),
+    }
+}
+
 /// Parameters for a node that has none of its own.
 #[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -56,10 +67,40 @@ pub enum RuntimeError {
     Args(String),
     #[error("parameters: {0}")]
     Params(String),
+    /// A parameter file, or a `-p` value, that could not be read or parsed.
+    #[error("parameters: {what}: {source}")]
+    ParamSource {
+        what: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// A message that did not decode as its type.
+    #[error("decode: {what}: {source}")]
+    Cdr {
+        what: String,
+        #[source]
+        source: interfaces::cdr::CdrError,
+    },
     #[error("name: {0}")]
     Name(String),
+    /// A state the runtime refused (no such goal, an answer given twice, an endpoint not made).
     #[error("DDS: {0}")]
     Dds(String),
+    /// A DDS or ROS 2 call failed; its error is the source (and is shown, for logs that print
+    /// only the top error).
+    #[error("DDS: {what}: {source}")]
+    DdsCall {
+        what: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// An operating-system call of the runtime failed (the readiness poll).
+    #[error("{what}: {source}")]
+    Io {
+        what: String,
+        #[source]
+        source: std::io::Error,
+    },
     #[error("decode: {0}")]
     Decode(String),
 }

@@ -123,7 +123,7 @@ impl<P: NodeParams> Node<P> {
             },
         };
         let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
-            .map_err(|e| RuntimeError::Dds(format!("participant on domain {domain_id}: {e:?}")))?;
+            .map_err(|e| crate::dds_call(format!("participant on domain {domain_id}"), e))?;
         let node_name =
             NodeName::new(&namespace, &name).map_err(|e| RuntimeError::Name(format!("{e:?}")))?;
         // Our own parameter services, rosout and clock replace the crate's (one mapping only,
@@ -133,7 +133,7 @@ impl<P: NodeParams> Node<P> {
             .start_parameter_services(false);
         let ros_node = context
             .new_node(node_name, options)
-            .map_err(|e| RuntimeError::Dds(format!("node {name}: {e:?}")))?;
+            .map_err(|e| crate::dds_call(format!("node {name}"), e))?;
         // No ros2-client spinner: it subscribes `/clock` as builtin_interfaces/Time (a second,
         // wrongly typed topic in our participant) and we use none of its graph events.
         let clock = Clock::new(params.use_sim_time());
@@ -199,7 +199,10 @@ impl<P: NodeParams> Node<P> {
                     }
                 }
             })
-            .map_err(|e| RuntimeError::Dds(e.to_string()))?;
+            .map_err(|source| RuntimeError::Io {
+                what: "starting the parameter and clock thread".into(),
+                source,
+            })?;
         Ok(())
     }
 
@@ -295,7 +298,7 @@ impl<P: NodeParams> Node<P> {
                 &qos.policies(),
                 TopicKind::NoKey,
             )
-            .map_err(|e| RuntimeError::Dds(format!("topic {resolved}: {e}")))?;
+            .map_err(|e| crate::dds_call(format!("topic {resolved}"), e))?;
         Ok((resolved, topic))
     }
 
@@ -307,7 +310,7 @@ impl<P: NodeParams> Node<P> {
         let (resolved, topic) = self.topic::<T>(name, qos)?;
         self.ros_node
             .create_publisher(&topic, Some(qos.profile()))
-            .map_err(|e| RuntimeError::Dds(format!("publisher {resolved}: {e:?}")))
+            .map_err(|e| crate::dds_call(format!("publisher {resolved}"), e))
     }
 
     pub fn subscription<T: RosMessage>(
@@ -318,7 +321,7 @@ impl<P: NodeParams> Node<P> {
         let (resolved, topic) = self.topic::<T>(name, qos)?;
         self.ros_node
             .create_subscription(&topic, Some(qos.profile()))
-            .map_err(|e| RuntimeError::Dds(format!("subscription {resolved}: {e:?}")))
+            .map_err(|e| crate::dds_call(format!("subscription {resolved}"), e))
     }
 
     /// A service server answering both rmw request mappings.
@@ -379,7 +382,7 @@ impl<P: NodeParams> crate::component::Endpoints for Node<P> {
                 &qos.policies(),
                 TopicKind::NoKey,
             )
-            .map_err(|e| RuntimeError::Dds(format!("topic {resolved}: {e}")))?;
+            .map_err(|e| crate::dds_call(format!("topic {resolved}"), e))?;
         make(&mut self.ros_node, &topic)
     }
 

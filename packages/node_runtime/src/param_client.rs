@@ -33,7 +33,7 @@ pub fn set_remote<P: NodeParams>(
             QosClass::Services.profile(),
             QosClass::Services.profile(),
         )
-        .map_err(|e| RuntimeError::Dds(format!("client {service}: {e:?}")))?;
+        .map_err(|e| crate::dds_call(format!("client {service}"), e))?;
     let request = SetParameters_Request {
         parameters: values
             .iter()
@@ -50,7 +50,7 @@ pub fn set_remote<P: NodeParams>(
         if last.is_none_or(|t| t.elapsed() > Duration::from_millis(500)) {
             let id = client
                 .send_request(request.clone())
-                .map_err(|e| RuntimeError::Dds(format!("{service}: {e:?}")))?;
+                .map_err(|e| crate::dds_call(service.clone(), e))?;
             sent.push(id);
             last = Some(Instant::now());
         }

@@ -207,11 +207,17 @@ impl<P: NodeParams> Parameters<P> {
             flat.iter().map(|(k, v)| (k.clone(), type_of(v))).collect();
 
         let mut given: Vec<(String, Value, String)> = Vec::new();
+        let source = |what: String| {
+            move |e: Box<dyn std::error::Error + Send + Sync>| RuntimeError::ParamSource {
+                what,
+                source: e,
+            }
+        };
         for file in &args.params_files {
             let text = std::fs::read_to_string(file)
-                .map_err(|e| err(format!("parameter file {file}: {e}")))?;
+                .map_err(|e| source(format!("parameter file {file}"))(e.into()))?;
             let doc: serde_yaml::Value = serde_yaml::from_str(&text)
-                .map_err(|e| err(format!("parameter file {file}: {e}")))?;
+                .map_err(|e| source(format!("parameter file {file}"))(e.into()))?;
             let serde_yaml::Value::Mapping(sections) = doc else {
                 return Err(err(format!(
                     "parameter file {file}: expected 'node_name: ros__parameters: ...'"
@@ -227,7 +233,8 @@ impl<P: NodeParams> Parameters<P> {
                         "parameter file {file}: section '{key}' has no 'ros__parameters'"
                     ))
                 })?;
-                let json = serde_json::to_value(params).map_err(|e| err(format!("{file}: {e}")))?;
+                let json = serde_json::to_value(params)
+                    .map_err(|e| source(format!("parameter file {file}"))(e.into()))?;
                 let mut values = BTreeMap::new();
                 flatten("", &json, &mut values);
                 given.extend(
@@ -238,9 +245,10 @@ impl<P: NodeParams> Parameters<P> {
             }
         }
         for (name, text) in &args.param_overrides {
-            let yaml: serde_yaml::Value =
-                serde_yaml::from_str(text).map_err(|e| err(format!("-p {name}:={text}: {e}")))?;
-            let value = serde_json::to_value(yaml).map_err(|e| err(e.to_string()))?;
+            let yaml: serde_yaml::Value = serde_yaml::from_str(text)
+                .map_err(|e| source(format!("-p {name}:={text}"))(e.into()))?;
+            let value = serde_json::to_value(yaml)
+                .map_err(|e| source(format!("-p {name}:={text}"))(e.into()))?;
             given.push((name.clone(), value, format!("-p {name}:={text}")));
         }
 
@@ -553,6 +561,23 @@ mod tests {
         });
         assert_eq!(refused.unwrap_err(), "z refused");
         assert_eq!((p.get().name.as_str(), p.version()), ("a", 1));
+    }
+
+    #[test]
+    fn an_unreadable_parameter_file_keeps_its_cause() {
+        let args = RosArgs {
+            params_files: vec!["/no/such/params.yaml".into()],
+            ..Default::default()
+        };
+        let e = Parameters::<P>::load(&args, "/", "cam")
+            .err()
+            .expect("refused");
+        assert!(e.to_string().contains("/no/such/params.yaml"), "{e}");
+        let cause = std::error::Error::source(&e).expect("a source");
+        let io = cause
+            .downcast_ref::<std::io::Error>()
+            .expect("the I/O error");
+        assert_eq!(io.kind(), std::io::ErrorKind::NotFound);
     }
 
     #[test]

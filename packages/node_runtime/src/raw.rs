@@ -187,7 +187,7 @@ fn dds_topic(
             qos,
             TopicKind::NoKey,
         )
-        .map_err(|e| RuntimeError::Dds(format!("topic {topic}: {e}")))
+        .map_err(|e| crate::dds_call(format!("topic {topic}"), e))
 }
 
 /// Publishes serialized messages (CDR with the 4-byte encapsulation header, as bags store
@@ -212,7 +212,7 @@ impl RawPublisher {
             .domain_participant()
             .create_publisher(&policies)
             .and_then(|p| p.create_datawriter_no_key::<RawPayload, RawAdapter>(&t, None))
-            .map_err(|e| RuntimeError::Dds(format!("publisher {topic}: {e}")))?;
+            .map_err(|e| crate::dds_call(format!("publisher {topic}"), e))?;
         Ok(RawPublisher {
             topic: topic.to_owned(),
             writer,
@@ -249,7 +249,7 @@ impl RawPublisher {
                 options,
             )
             .map(|_| ())
-            .map_err(|e| RuntimeError::Dds(format!("publish on {}: {e:?}", self.topic)))
+            .map_err(|e| crate::dds_call(format!("publish on {}", self.topic), e))
     }
 }
 
@@ -312,7 +312,7 @@ impl RawSubscription {
             .domain_participant()
             .create_subscriber(&policies)
             .and_then(|s| s.create_simple_datareader_no_key::<RawPayload, RawAdapter>(&t, None))
-            .map_err(|e| RuntimeError::Dds(format!("subscription {topic}: {e}")))?;
+            .map_err(|e| crate::dds_call(format!("subscription {topic}"), e))?;
         Ok(RawSubscription {
             topic: topic.to_owned(),
             reader,
@@ -329,7 +329,7 @@ impl RawSubscription {
         let change = self
             .reader
             .try_take_one()
-            .map_err(|e| RuntimeError::Dds(format!("take on {}: {e:?}", self.topic)))?;
+            .map_err(|e| crate::dds_call(format!("take on {}", self.topic), e))?;
         Ok(change.map(|c| {
             let received_ns = now_ns();
             let source_ns = c.write_options.source_timestamp().map(timestamp_ns);

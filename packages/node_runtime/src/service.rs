@@ -247,7 +247,7 @@ impl<Req: RosMessage, Resp: RosMessage> DualServer<Req, Resp> {
                 qos.clone(),
                 qos,
             )
-            .map_err(|e| RuntimeError::Dds(format!("service {name}: {e:?}")))?;
+            .map_err(|e| crate::dds_call(format!("service {name}"), e))?;
         Ok(Self::from_endpoints(name, Endpoints::Node(server)))
     }
 
@@ -259,7 +259,7 @@ impl<Req: RosMessage, Resp: RosMessage> DualServer<Req, Resp> {
     ) -> Result<Self, RuntimeError> {
         let participant = context.domain_participant();
         let qos = QosClass::Services.policies();
-        let dds = |e: rustdds::dds::CreateError| RuntimeError::Dds(format!("service {name}: {e}"));
+        let dds = |e: rustdds::dds::CreateError| crate::dds_call(format!("service {name}"), e);
         let request_topic = participant
             .create_topic(
                 format!("rq{name}Request"),
@@ -366,7 +366,7 @@ impl<Req: RosMessage, Resp: RosMessage> DualServer<Req, Resp> {
             RequestMapping::Cyclone(header) => header.to_vec(),
             RequestMapping::Enhanced => Vec::new(),
         };
-        bytes.extend(cdr::to_body(response).map_err(|e| RuntimeError::Dds(e.to_string()))?);
+        bytes.extend(cdr::to_body(response).map_err(|e| crate::dds_call("encoding a reply", e))?);
         let failed = |e: String| RuntimeError::Dds(format!("reply on {}: {e}", self.name));
         match &self.endpoints {
             Endpoints::Node(server) => server
@@ -400,7 +400,10 @@ pub fn decode_body<T: RosMessage>(body: &[u8], little_endian: bool) -> Result<T,
         [0, 0, 0, 0]
     });
     framed.extend_from_slice(body);
-    cdr::from_bytes(&framed).map_err(|e| RuntimeError::Decode(format!("{}: {e}", T::TYPE_NAME)))
+    cdr::from_bytes(&framed).map_err(|source| RuntimeError::Cdr {
+        what: T::TYPE_NAME.into(),
+        source,
+    })
 }
 
 #[cfg(test)]
