@@ -86,6 +86,23 @@ impl<'a> Matcher<'a> {
         if gts == 0 {
             return None;
         }
+        let order = self.ranked(class, min_score, max_per_image);
+        let mut taken = vec![false; self.truths.len()];
+        let (mut tp, mut fp) = (0usize, 0usize);
+        let mut curve = Vec::with_capacity(order.len());
+        for &i in &order {
+            match self.best_match(i, class, iou, &mut taken) {
+                Some(_) => tp += 1,
+                None => fp += 1,
+            }
+            curve.push((tp as f64 / gts as f64, tp as f64 / (tp + fp) as f64));
+        }
+        Some(integrate(&curve, integration))
+    }
+
+    /// The predictions of `class` at `min_score` or more, best first, at most
+    /// `max_per_image` of each image (COCO's per-image cap).
+    fn ranked(&self, class: usize, min_score: f32, max_per_image: usize) -> Vec<usize> {
         let mut order: Vec<usize> = (0..self.predictions.len())
             .filter(|&i| {
                 self.predictions[i].class == class && self.predictions[i].score >= min_score
@@ -102,25 +119,21 @@ impl<'a> Matcher<'a> {
             *n += 1;
             *n <= max_per_image
         });
-        let mut taken = vec![false; self.truths.len()];
-        let (mut tp, mut fp) = (0usize, 0usize);
-        let mut curve = Vec::with_capacity(order.len());
-        for &i in &order {
-            // The best still-unmatched truth of the class above the threshold.
-            let best = self.overlaps[i]
-                .iter()
-                .filter(|(t, o)| !taken[*t] && self.truths[*t].class == class && *o >= iou)
-                .max_by(|a, b| a.1.total_cmp(&b.1));
-            match best {
-                Some(&(t, _)) => {
-                    taken[t] = true;
-                    tp += 1;
-                }
-                None => fp += 1,
-            }
-            curve.push((tp as f64 / gts as f64, tp as f64 / (tp + fp) as f64));
+        order
+    }
+
+    /// The best still-unmatched truth of `class` that prediction `i` overlaps by `iou` or
+    /// more, marked taken.
+    fn best_match(&self, i: usize, class: usize, iou: f64, taken: &mut [bool]) -> Option<usize> {
+        let best = self.overlaps[i]
+            .iter()
+            .filter(|(t, o)| !taken[*t] && self.truths[*t].class == class && *o >= iou)
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|&(t, _)| t);
+        if let Some(t) = best {
+            taken[t] = true;
         }
-        Some(integrate(&curve, integration))
+        best
     }
 
     /// What [`Self::average_precision`] needs, per image: its kept predictions of `class` as
@@ -138,37 +151,11 @@ impl<'a> Matcher<'a> {
         for t in self.truths.iter().filter(|t| t.class == class) {
             per_image.entry(t.image).or_default().1 += 1;
         }
-        let mut order: Vec<usize> = (0..self.predictions.len())
-            .filter(|&i| {
-                self.predictions[i].class == class && self.predictions[i].score >= min_score
-            })
-            .collect();
-        order.sort_by(|&a, &b| {
-            self.predictions[b]
-                .score
-                .total_cmp(&self.predictions[a].score)
-        });
-        let mut count: std::collections::HashMap<usize, usize> = Default::default();
-        order.retain(|&i| {
-            let n = count.entry(self.predictions[i].image).or_default();
-            *n += 1;
-            *n <= max_per_image
-        });
         let mut taken = vec![false; self.truths.len()];
-        for &i in &order {
-            let best = self.overlaps[i]
-                .iter()
-                .filter(|(t, o)| !taken[*t] && self.truths[*t].class == class && *o >= iou)
-                .max_by(|a, b| a.1.total_cmp(&b.1));
-            if let Some(&(t, _)) = best {
-                taken[t] = true;
-            }
+        for i in self.ranked(class, min_score, max_per_image) {
+            let hit = self.best_match(i, class, iou, &mut taken).is_some();
             let p = &self.predictions[i];
-            per_image
-                .entry(p.image)
-                .or_default()
-                .0
-                .push((p.score, best.is_some()));
+            per_image.entry(p.image).or_default().0.push((p.score, hit));
         }
         ApTable { per_image }
     }
