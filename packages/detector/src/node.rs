@@ -207,10 +207,6 @@ fn stamp_ns(h: &Header) -> i64 {
     h.stamp.sec as i64 * 1_000_000_000 + h.stamp.nanosec as i64
 }
 
-fn since_origin(ctx: &Context<'_>) -> Duration {
-    Duration::from_nanos(ctx.now_ns().max(0) as u64)
-}
-
 /// The classes the node publishes, in StrawberryDetection's class-id order.
 pub const CLASSES: [&str; 3] = ["ripe", "unripe", "affected"];
 
@@ -450,15 +446,15 @@ impl Component for DetectorNode {
                     self.push_colour(img);
                 }
             }
-            Input::DepthCopy(m) => self.depth_merge.compressed(m, since_origin(ctx)),
-            Input::ColourCopy(m) => self.colour_merge.compressed(m, since_origin(ctx)),
+            Input::DepthCopy(m) => self.depth_merge.compressed(m, ctx.since_origin()),
+            Input::ColourCopy(m) => self.colour_merge.compressed(m, ctx.since_origin()),
         }
     }
 
     /// Keep up with the camera: of the frames completed in this batch only the newest is
     /// worth the model's time.
     fn on_step(&mut self, ctx: &mut Context<'_>) {
-        self.take_due_copies(since_origin(ctx));
+        self.take_due_copies(ctx.since_origin());
         if self.events.len() > 1 {
             self.faults.dropped += self.events.len() as u64 - 1;
         }

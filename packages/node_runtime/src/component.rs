@@ -163,6 +163,12 @@ impl<'a> Context<'a> {
         self.now_ns
     }
 
+    /// The time as a duration since the clock's origin (for what takes a monotonic time,
+    /// such as [`camera::CaptureMerge`]).
+    pub fn since_origin(&self) -> Duration {
+        Duration::from_nanos(self.now_ns.max(0) as u64)
+    }
+
     pub fn publish<T: RosMessage>(&mut self, output: Output<T>, message: T) {
         self.emitted.push(Emitted::Message {
             output: output.index,

@@ -93,11 +93,15 @@ impl<C: Component> Harness<C> {
     /// ([`Component::on_input`] then [`Component::on_step`]).
     pub fn feed(&mut self, topic: &str, time_ns: i64, cdr: &[u8]) -> Fed {
         self.advance_to(time_ns);
-        let input = match self.component.ports().decode(topic, cdr) {
-            None => return Fed::NotAnInput,
-            Some(Err(e)) => return Fed::Undecodable(e),
-            Some(Ok(input)) => input,
-        };
+        match self.component.ports().decode(topic, cdr) {
+            None => Fed::NotAnInput,
+            Some(Err(e)) => Fed::Undecodable(e),
+            Some(Ok(input)) => self.take(input),
+        }
+    }
+
+    /// One input as one batch, now.
+    fn take(&mut self, input: C::Input) -> Fed {
         let mut ctx = Context::new(self.now_ns, &mut self.emitted, &mut self.goals_sent);
         self.component.on_input(input, &mut ctx);
         self.component.on_step(&mut ctx);
@@ -139,14 +143,10 @@ impl<C: Component> Harness<C> {
         event: ActionEvent<Box<dyn std::any::Any>>,
     ) -> Fed {
         self.advance_to(time_ns);
-        let Some(input) = self.component.ports().action_event(action, event) else {
-            return Fed::NotAnInput;
-        };
-        let mut ctx = Context::new(self.now_ns, &mut self.emitted, &mut self.goals_sent);
-        self.component.on_input(input, &mut ctx);
-        self.component.on_step(&mut ctx);
-        self.capture();
-        Fed::Taken
+        match self.component.ports().action_event(action, event) {
+            Some(input) => self.take(input),
+            None => Fed::NotAnInput,
+        }
     }
 
     /// What became of a goal the component sent through its action client `action`: the
@@ -160,18 +160,14 @@ impl<C: Component> Harness<C> {
         update: crate::component::ClientUpdate<A>,
     ) -> Fed {
         self.advance_to(time_ns);
-        let Some(input) = self
+        match self
             .component
             .ports()
             .client_update(action, Box::new(update))
-        else {
-            return Fed::NotAnInput;
-        };
-        let mut ctx = Context::new(self.now_ns, &mut self.emitted, &mut self.goals_sent);
-        self.component.on_input(input, &mut ctx);
-        self.component.on_step(&mut ctx);
-        self.capture();
-        Fed::Taken
+        {
+            Some(input) => self.take(input),
+            None => Fed::NotAnInput,
+        }
     }
 
     /// The node stopping: [`Component::on_shutdown`] at the current time.

@@ -208,10 +208,6 @@ pub struct WidestRegionNode {
     last_report_ns: Option<i64>,
 }
 
-fn since_origin(ctx: &Context<'_>) -> Duration {
-    Duration::from_nanos(ctx.now_ns().max(0) as u64)
-}
-
 fn load_regressor(params: &Params) -> anyhow::Result<Option<Regressor>> {
     match params.method {
         Method::Regressor => Ok(Some(Regressor::load(&params.model).with_context(|| {
@@ -378,8 +374,8 @@ impl Component for WidestRegionNode {
                     self.depths.push(stamp_ns(&img.header), img);
                 }
             }
-            Input::ColourCopy(m) => self.colour_merge.compressed(m, since_origin(ctx)),
-            Input::DepthCopy(m) => self.depth_merge.compressed(m, since_origin(ctx)),
+            Input::ColourCopy(m) => self.colour_merge.compressed(m, ctx.since_origin()),
+            Input::DepthCopy(m) => self.depth_merge.compressed(m, ctx.since_origin()),
             Input::Detections(d) => self.waiting.push(d),
         }
     }
@@ -387,7 +383,7 @@ impl Component for WidestRegionNode {
     /// The batch's images first, then every detection set in it (none is dropped: each is
     /// one frame's berries, and the servo may wait on any).
     fn on_step(&mut self, ctx: &mut Context<'_>) {
-        self.take_due_copies(since_origin(ctx));
+        self.take_due_copies(ctx.since_origin());
         for detections in std::mem::take(&mut self.waiting) {
             self.publish_regions(&detections, ctx);
         }
