@@ -368,7 +368,10 @@ impl<I> Default for Ports<I> {
 
 impl<I: 'static> Ports<I> {
     /// Take `topic`; each message reaches the component as `wrap(message)`.
-    pub fn input<T: RosMessage>(&mut self, topic: &str, qos: QosClass, wrap: fn(T) -> I) {
+    pub fn input<T: RosMessage, F>(&mut self, topic: &str, qos: QosClass, wrap: F)
+    where
+        F: Fn(T) -> I + Copy + Send + 'static,
+    {
         self.inputs.push(InputPort {
             topic: topic.to_owned(),
             qos,
@@ -674,12 +677,12 @@ pub(crate) trait InputSource<I> {
     fn source(&mut self) -> &mut dyn mio::event::Source;
 }
 
-struct TypedInput<T: RosMessage, I> {
+struct TypedInput<T: RosMessage, F> {
     subscription: Subscription<T>,
-    wrap: fn(T) -> I,
+    wrap: F,
 }
 
-impl<T: RosMessage, I> InputSource<I> for TypedInput<T, I> {
+impl<T: RosMessage, I, F: Fn(T) -> I> InputSource<I> for TypedInput<T, F> {
     fn take(&mut self) -> Option<Result<I, String>> {
         match self.subscription.take() {
             Ok(Some((m, _))) => Some(Ok((self.wrap)(m))),
