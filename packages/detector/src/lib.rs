@@ -6,6 +6,7 @@
 //! centroid. [`sync`] pairs colour, depth and camera_info by stamp; [`output`] builds the ROS
 //! messages, the annotated debug image and the markers. The node (`main.rs`) only wires topics.
 
+pub mod camera_streams;
 pub mod fixtures;
 pub mod node;
 pub mod output;

@@ -5,16 +5,16 @@
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use camera::{CaptureMerge, Intrinsics, Pixels, decode_image};
-use interfaces::sensor_msgs::msg::{CameraInfo, CompressedImage, Image};
+use camera::{Intrinsics, Pixels, decode_image};
+use interfaces::sensor_msgs::msg::Image;
 use interfaces::std_msgs::msg::Header;
 use interfaces::strawberry_interfaces::msg::StrawberryDetectionArray;
-use interfaces::tf2_msgs::msg::TFMessage;
 use interfaces::visualization_msgs::msg::MarkerArray;
 use node_runtime::{Component, Context, NodeParams, Output, Ports, QosClass};
 use serde::{Deserialize, Serialize};
 use vision::yolo::DecodeConfig;
 
+use crate::camera_streams::{self, CameraInput, CameraStreams, CameraTopics, Capture};
 use crate::sync::{Event, FrameHistory, Pairing, Synchronizer};
 use crate::{Detection, Detector, Frame, output};
 
@@ -149,24 +149,13 @@ impl Params {
     }
 }
 
-/// One input message.
-pub enum Input {
-    Colour(Image),
-    ColourCopy(CompressedImage),
-    Depth(Image),
-    DepthCopy(CompressedImage),
-    /// Boxed: a CameraInfo is several times any other input.
-    CameraInfo(Box<CameraInfo>),
-    Tf(TFMessage),
-    TfStatic(TFMessage),
-}
+/// The detector takes only the camera's inputs.
+pub type Input = CameraInput;
 
 /// Counts of what went wrong, logged every few seconds so a bad stream does not flood the log.
 #[derive(Debug, Default, Clone)]
 pub struct Faults {
     pub stood_in: u64,
-    pub bad_color: u64,
-    pub bad_depth: u64,
     pub unpaired: u64,
     pub no_info: u64,
     pub failed: u64,
@@ -186,15 +175,12 @@ pub struct DetectorNode {
     detections_out: Output<StrawberryDetectionArray>,
     debug_out: Output<Image>,
     markers_out: Output<MarkerArray>,
-    tf: transforms::TfBuffer,
+    camera: CameraStreams,
     /// Depth frames already paired or given up stay here, to stand in for a lost one.
     recent_depths: FrameHistory<Image>,
     sync: Synchronizer<Image, Image>,
-    colour_merge: CaptureMerge,
-    depth_merge: CaptureMerge,
     events: Vec<Event<Image, Image>>,
     wait_for_depth: bool,
-    intrinsics: Option<Intrinsics>,
     faults: Faults,
     processed: u64,
     published: u64,
@@ -243,25 +229,16 @@ impl DetectorNode {
             detector.names()
         );
         let mut ports = Ports::default();
-        ports.input("/tf_static", QosClass::Latched, Input::TfStatic);
-        ports.input("/tf", QosClass::Tf, Input::Tf);
-        ports.input(&params.camera_info_topic, QosClass::Reliable, |info| {
-            Input::CameraInfo(Box::new(info))
-        });
-        ports.input(&params.depth_topic, QosClass::SensorData, Input::Depth);
-        ports.input(&params.color_topic, QosClass::SensorData, Input::Colour);
-        if params.compressed_fallback {
-            ports.input(
-                &format!("{}/compressedDepth", params.depth_topic),
-                QosClass::SensorData,
-                Input::DepthCopy,
-            );
-            ports.input(
-                &format!("{}/compressed", params.color_topic),
-                QosClass::SensorData,
-                Input::ColourCopy,
-            );
-        }
+        camera_streams::declare(
+            &mut ports,
+            &CameraTopics {
+                colour: &params.color_topic,
+                depth: &params.depth_topic,
+                camera_info: &params.camera_info_topic,
+                compressed_fallback: params.compressed_fallback,
+            },
+            |input| input,
+        );
         let detections_out = ports.output("/strawberry/detections", QosClass::Reliable);
         let debug_out = ports.output("/strawberry/debug_image", QosClass::SensorData);
         let markers_out = ports.output("/strawberry/markers", QosClass::Reliable);
@@ -273,14 +250,11 @@ impl DetectorNode {
             detections_out,
             debug_out,
             markers_out,
-            tf: transforms::TfBuffer::new(10.0, 0.2),
+            camera: CameraStreams::default(),
             recent_depths: FrameHistory::new(DEPTH_FRAMES_KEPT),
             sync: Synchronizer::new(tolerance, max_wait, wait_for_depth),
-            colour_merge: CaptureMerge::default(),
-            depth_merge: CaptureMerge::default(),
             events: Vec::new(),
             wait_for_depth,
-            intrinsics: None,
             faults: Faults::default(),
             processed: 0,
             published: 0,
@@ -316,35 +290,10 @@ impl DetectorNode {
             .extend(self.sync.push_color(stamp_ns(&img.header), img));
     }
 
-    fn on_camera_info(&mut self, info: &CameraInfo) {
-        match Intrinsics::from_camera_info(info) {
-            Some(k) => self.intrinsics = Some(k),
-            None => {
-                self.faults.no_info += 1;
-                tracing::warn!("camera_info with an unusable K matrix or size; ignored");
-            }
-        }
-    }
-
-    /// The decoded copies whose raw frame is lost by now, into the synchroniser.
-    fn take_due_copies(&mut self, now: Duration) {
-        for frame in self.depth_merge.due(now) {
-            match frame {
-                Ok(img) => self.push_depth(img),
-                Err(e) => {
-                    self.faults.bad_depth += 1;
-                    tracing::warn!("depth (compressed) frame: {e}");
-                }
-            }
-        }
-        for frame in self.colour_merge.due(now) {
-            match frame {
-                Ok(img) => self.push_colour(img),
-                Err(e) => {
-                    self.faults.bad_color += 1;
-                    tracing::warn!("colour (compressed) frame: {e}");
-                }
-            }
+    fn push(&mut self, frame: Capture) {
+        match frame {
+            Capture::Depth(img) => self.push_depth(img),
+            Capture::Colour(img) => self.push_colour(img),
         }
     }
 
@@ -365,7 +314,7 @@ impl DetectorNode {
             &mut self.detector,
             &color,
             depth.as_ref(),
-            self.intrinsics.as_ref(),
+            self.camera.intrinsics.as_ref(),
             &mut self.faults,
         ) {
             Ok(Some(detections)) => {
@@ -410,7 +359,7 @@ impl DetectorNode {
             window_ns: (self.params.sync_window_ms * 1e6) as i64,
         };
         let still = crate::sync::camera_still(
-            &self.tf,
+            &self.camera.tf,
             &self.params.fixed_frame,
             &color.header.frame_id,
             stamp,
@@ -432,29 +381,17 @@ impl Component for DetectorNode {
     }
 
     fn on_input(&mut self, input: Input, ctx: &mut Context<'_>) {
-        match input {
-            Input::TfStatic(m) => self.tf.insert_all(&m.transforms, true),
-            Input::Tf(m) => self.tf.insert_all(&m.transforms, false),
-            Input::CameraInfo(info) => self.on_camera_info(&info),
-            Input::Depth(img) => {
-                if let Some(img) = self.depth_merge.raw(img) {
-                    self.push_depth(img);
-                }
-            }
-            Input::Colour(img) => {
-                if let Some(img) = self.colour_merge.raw(img) {
-                    self.push_colour(img);
-                }
-            }
-            Input::DepthCopy(m) => self.depth_merge.compressed(m, ctx.since_origin()),
-            Input::ColourCopy(m) => self.colour_merge.compressed(m, ctx.since_origin()),
+        if let Some(frame) = self.camera.take(input, ctx.since_origin()) {
+            self.push(frame);
         }
     }
 
     /// Keep up with the camera: of the frames completed in this batch only the newest is
     /// worth the model's time.
     fn on_step(&mut self, ctx: &mut Context<'_>) {
-        self.take_due_copies(ctx.since_origin());
+        for frame in self.camera.due(ctx.since_origin()) {
+            self.push(frame);
+        }
         if self.events.len() > 1 {
             self.faults.dropped += self.events.len() as u64 - 1;
         }
@@ -479,8 +416,7 @@ impl Component for DetectorNode {
         let secs = (now - since) as f64 * 1e-9;
         self.last_report_ns = Some(now);
         let f = &self.faults;
-        let (colour_raw, colour_copies) = (self.colour_merge.raw, self.colour_merge.compressed);
-        let (depth_raw, depth_copies) = (self.depth_merge.raw, self.depth_merge.compressed);
+        let ((colour_raw, colour_copies), (depth_raw, depth_copies)) = self.camera.delivered();
         tracing::info!(
             "{:.1} frames/s processed ({:.0} ms each; {} with a neighbouring depth frame standing in for a lost one; colour raw/compressed {}/{}, depth {}/{}); skipped: {} bad colour, {} bad depth, {} without depth, {} camera_info problems, {} failed, {} dropped to keep up",
             self.processed as f64 / secs,
@@ -494,10 +430,10 @@ impl Component for DetectorNode {
             colour_copies,
             depth_raw,
             depth_copies,
-            f.bad_color,
-            f.bad_depth,
+            self.camera.bad_colour,
+            self.camera.bad_depth,
             f.unpaired,
-            f.no_info,
+            f.no_info + self.camera.bad_info,
             f.failed,
             f.dropped
         );

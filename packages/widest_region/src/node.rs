@@ -7,15 +7,15 @@
 use std::time::Duration;
 
 use anyhow::Context as _;
-use camera::{CaptureMerge, Intrinsics, Pixels, decode_image};
+use camera::{Intrinsics, Pixels, decode_image};
+use detector::camera_streams::{self, CameraInput, CameraStreams, CameraTopics, Capture};
 use detector::sync::{FrameHistory, Pairing};
 use interfaces::geometry_msgs::msg::{Point, Pose, Quaternion, Vector3};
-use interfaces::sensor_msgs::msg::{CameraInfo, CompressedImage, Image};
+use interfaces::sensor_msgs::msg::Image;
 use interfaces::std_msgs::msg::{ColorRGBA, Header};
 use interfaces::strawberry_interfaces::msg::{
     StrawberryDetectionArray, WidestRegion, WidestRegionArray,
 };
-use interfaces::tf2_msgs::msg::TFMessage;
 use interfaces::visualization_msgs::msg::{Marker, MarkerArray};
 use node_runtime::{Component, Context, NodeParams, Output, Ports, QosClass};
 use serde::{Deserialize, Serialize};
@@ -172,15 +172,8 @@ const FRAMES_KEPT: usize = 30;
 
 /// One input message.
 pub enum Input {
+    Camera(CameraInput),
     Detections(StrawberryDetectionArray),
-    Colour(Image),
-    ColourCopy(CompressedImage),
-    Depth(Image),
-    DepthCopy(CompressedImage),
-    /// Boxed: a CameraInfo is several times any other input.
-    CameraInfo(Box<CameraInfo>),
-    Tf(TFMessage),
-    TfStatic(TFMessage),
 }
 
 const REPORT_PERIOD: Duration = Duration::from_secs(10);
@@ -195,10 +188,7 @@ pub struct WidestRegionNode {
     markers_out: Output<MarkerArray>,
     colors: FrameHistory<Image>,
     depths: FrameHistory<Image>,
-    colour_merge: CaptureMerge,
-    depth_merge: CaptureMerge,
-    intrinsics: Option<Intrinsics>,
-    tf: TfBuffer,
+    camera: CameraStreams,
     tracker: Tracker,
     /// Detections waiting for this batch's images to be taken first.
     waiting: Vec<StrawberryDetectionArray>,
@@ -224,25 +214,16 @@ impl WidestRegionNode {
         let regressor = load_regressor(&params)?;
         let tracker = Tracker::new(params.tracker_config()).context("tracker parameters")?;
         let mut ports = Ports::default();
-        ports.input("/tf_static", QosClass::Latched, Input::TfStatic);
-        ports.input("/tf", QosClass::Tf, Input::Tf);
-        ports.input(&params.camera_info_topic, QosClass::Reliable, |info| {
-            Input::CameraInfo(Box::new(info))
-        });
-        ports.input(&params.color_topic, QosClass::SensorData, Input::Colour);
-        ports.input(&params.depth_topic, QosClass::SensorData, Input::Depth);
-        if params.compressed_fallback {
-            ports.input(
-                &format!("{}/compressed", params.color_topic),
-                QosClass::SensorData,
-                Input::ColourCopy,
-            );
-            ports.input(
-                &format!("{}/compressedDepth", params.depth_topic),
-                QosClass::SensorData,
-                Input::DepthCopy,
-            );
-        }
+        camera_streams::declare(
+            &mut ports,
+            &CameraTopics {
+                colour: &params.color_topic,
+                depth: &params.depth_topic,
+                camera_info: &params.camera_info_topic,
+                compressed_fallback: params.compressed_fallback,
+            },
+            Input::Camera,
+        );
         ports.input(
             &params.detections_topic,
             QosClass::Reliable,
@@ -258,10 +239,7 @@ impl WidestRegionNode {
             markers_out,
             colors: FrameHistory::new(FRAMES_KEPT),
             depths: FrameHistory::new(FRAMES_KEPT),
-            colour_merge: CaptureMerge::default(),
-            depth_merge: CaptureMerge::default(),
-            intrinsics: None,
-            tf: TfBuffer::new(10.0, 0.2),
+            camera: CameraStreams::default(),
             tracker,
             waiting: Vec::new(),
             published: 0,
@@ -280,24 +258,10 @@ impl WidestRegionNode {
         self.published
     }
 
-    fn take_due_copies(&mut self, now: Duration) {
-        for frame in self.colour_merge.due(now) {
-            match frame {
-                Ok(img) => self.colors.push(stamp_ns(&img.header), img),
-                Err(e) => {
-                    self.skipped += 1;
-                    tracing::warn!("colour (compressed) frame: {e}");
-                }
-            }
-        }
-        for frame in self.depth_merge.due(now) {
-            match frame {
-                Ok(img) => self.depths.push(stamp_ns(&img.header), img),
-                Err(e) => {
-                    self.skipped += 1;
-                    tracing::warn!("depth (compressed) frame: {e}");
-                }
-            }
+    fn keep(&mut self, capture: Capture) {
+        match capture {
+            Capture::Colour(img) => self.colors.push(stamp_ns(&img.header), img),
+            Capture::Depth(img) => self.depths.push(stamp_ns(&img.header), img),
         }
     }
 
@@ -306,7 +270,7 @@ impl WidestRegionNode {
         let pairing = params.pairing();
         let stamp = stamp_ns(&detections.header);
         let still = detector::sync::camera_still(
-            &self.tf,
+            &self.camera.tf,
             &params.target_frame,
             &detections.header.frame_id,
             stamp,
@@ -332,8 +296,8 @@ impl WidestRegionNode {
             self.regressor.as_mut(),
             &color_candidates,
             &depth_candidates,
-            self.intrinsics.as_ref(),
-            &self.tf,
+            self.camera.intrinsics.as_ref(),
+            &self.camera.tf,
             params,
         );
         self.stand_ins += stood_in as u64;
@@ -356,26 +320,11 @@ impl Component for WidestRegionNode {
 
     fn on_input(&mut self, input: Input, ctx: &mut Context<'_>) {
         match input {
-            Input::TfStatic(m) => self.tf.insert_all(&m.transforms, true),
-            Input::Tf(m) => self.tf.insert_all(&m.transforms, false),
-            Input::CameraInfo(info) => {
-                self.intrinsics = Intrinsics::from_camera_info(&info);
-                if self.intrinsics.is_none() {
-                    tracing::warn!("camera_info with an unusable K or size; ignored");
+            Input::Camera(c) => {
+                if let Some(capture) = self.camera.take(c, ctx.since_origin()) {
+                    self.keep(capture);
                 }
             }
-            Input::Colour(img) => {
-                if let Some(img) = self.colour_merge.raw(img) {
-                    self.colors.push(stamp_ns(&img.header), img);
-                }
-            }
-            Input::Depth(img) => {
-                if let Some(img) = self.depth_merge.raw(img) {
-                    self.depths.push(stamp_ns(&img.header), img);
-                }
-            }
-            Input::ColourCopy(m) => self.colour_merge.compressed(m, ctx.since_origin()),
-            Input::DepthCopy(m) => self.depth_merge.compressed(m, ctx.since_origin()),
             Input::Detections(d) => self.waiting.push(d),
         }
     }
@@ -383,7 +332,9 @@ impl Component for WidestRegionNode {
     /// The batch's images first, then every detection set in it (none is dropped: each is
     /// one frame's berries, and the servo may wait on any).
     fn on_step(&mut self, ctx: &mut Context<'_>) {
-        self.take_due_copies(ctx.since_origin());
+        for capture in self.camera.due(ctx.since_origin()) {
+            self.keep(capture);
+        }
         for detections in std::mem::take(&mut self.waiting) {
             self.publish_regions(&detections, ctx);
         }
@@ -399,15 +350,16 @@ impl Component for WidestRegionNode {
         let since = *self.last_report_ns.get_or_insert(now);
         if now - since >= REPORT_PERIOD.as_nanos() as i64 {
             self.last_report_ns = Some(now);
+            let (colour, depth) = self.camera.delivered();
             tracing::info!(
                 "{} widest-region sets published ({} with a neighbouring frame standing in for a lost one; colour raw/compressed {}/{}, depth {}/{}), {} inputs skipped",
                 self.published,
                 self.stand_ins,
-                self.colour_merge.raw,
-                self.colour_merge.compressed,
-                self.depth_merge.raw,
-                self.depth_merge.compressed,
-                self.skipped
+                colour.0,
+                colour.1,
+                depth.0,
+                depth.1,
+                self.skipped + self.camera.bad_colour + self.camera.bad_depth
             );
         }
     }
