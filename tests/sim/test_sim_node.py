@@ -812,8 +812,8 @@ def test_sensors_keep_publishing_after_regenerate(regenerated):
 def test_live_parameters_take_effect_when_set(live):
     """`ros2 param set /sim ...`: the camera noise, the JPEG quality and the compressed copies
     change from the next frame; the world (seed, plants, light...) is read-only and a set of it
-    is refused with the reason. (rate_factor and the trajectory tolerances are live too, by the
-    same code path, but not observed here yet.)"""
+    is refused with the reason. (rate_factor: the next test; the trajectory tolerances are
+    live by the arm_driver's code path, observed in its tests, not here yet.)"""
     def frames(topic, typ, n):
         sub = live.subscribe(topic, typ, QOS_SENSOR)
         got = sub.wait(n + 1, FIRST_TIMEOUT, what=topic)
@@ -850,6 +850,30 @@ def test_live_parameters_take_effect_when_set(live):
     for name, value in [("seed", 7), ("plants_per_row", 5), ("light", 0.5), ("camera_rate_hz", 10.0)]:
         res = live.param_set(NODE_FQN, {name: value})
         assert not res[0].successful and "read-only" in res[0].reason, (name, res)
+
+
+def sim_pace(live, wall_s: float = 2.0) -> float:
+    """Sim seconds per wall second over `wall_s`, from /clock."""
+    sub = live.subscribe("/clock", S.Clock, QOS_CLOCK)
+    first = sub.wait(1, FIRST_TIMEOUT, what="/clock")[-1]
+    w0 = time.monotonic()
+    time.sleep(wall_s)
+    sub.take()
+    last = sub.wait(1, TIMEOUT, what="/clock")[-1]
+    return (secs(last.clock) - secs(first.clock)) / (time.monotonic() - w0)
+
+
+def test_rate_factor_is_live(live):
+    """`ros2 param set /sim rate_factor 0.1` slows the sim from the next step (a debug build may
+    run below real time at 1.0, so the pace is compared with the one before the set)."""
+    before = sim_pace(live)
+    try:
+        res = live.param_set(NODE_FQN, {"rate_factor": 0.1})
+        assert res[0].successful, res
+        slowed = sim_pace(live)
+    finally:
+        assert live.param_set(NODE_FQN, {"rate_factor": 1.0})[0].successful
+    assert slowed <= 0.12 and slowed < 0.7 * before, f"x{slowed:.2f} at 0.1, x{before:.2f} at 1.0"
 
 
 def test_zz_sigint_clean_shutdown(sim, peer):
