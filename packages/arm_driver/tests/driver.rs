@@ -285,10 +285,8 @@ fn joint_state_rate(peer: &mut Peer, window: Duration) -> f64 {
 }
 
 /// Every parameter that is not read-only takes effect when set: the joint-state rate, the
-/// goal tolerances (a set that a move cannot meet aborts the next goal with the controller's
-/// error code) and the command watchdog; read-only ones are refused. (The path tolerance
-/// goes to the same controller as the goal tolerance; the emulated arm tracks a move too
-/// closely for a test to break it.)
+/// path and goal tolerances (a set that a move cannot meet aborts the next goal with the
+/// controller's error code) and the command watchdog; read-only ones are refused.
 #[test]
 fn parameters_take_effect_when_set() {
     let _driver = spawn_driver(&[]);
@@ -335,6 +333,27 @@ fn parameters_take_effect_when_set() {
             ("goal_time", serde_json::json!(2.0)),
         ],
     );
+    // A path tolerance of 1 nrad. The emulated arm follows a straight segment exactly (its
+    // velocity feed-forward), so the goal turns a corner: out and back, where it lags.
+    set_driver(&mut peer, &[("path_tolerance", serde_json::json!(1e-9))]);
+    let mut corner = goal([0.3, 0.0, HOME[2], 0.0, 0.0], 0.5);
+    corner.trajectory.points.push(JointTrajectoryPoint {
+        positions: HOME.to_vec(),
+        time_from_start: secs_to_duration(1.0),
+        ..Default::default()
+    });
+    let id = client.send_goal(corner).unwrap();
+    let (status, result) = client
+        .wait_for_result(&id, Duration::from_secs(20), Duration::from_millis(10))
+        .unwrap()
+        .expect("a result");
+    assert_eq!(status, GoalStatus::STATUS_ABORTED, "{result:?}");
+    assert_eq!(
+        result.error_code,
+        FollowJointTrajectory_Result::PATH_TOLERANCE_VIOLATED,
+        "{result:?}"
+    );
+    set_driver(&mut peer, &[("path_tolerance", serde_json::json!(0.2))]);
     let id = client.send_goal(goal(HOME, 2.0)).unwrap();
     let (status, result) = client
         .wait_for_result(&id, Duration::from_secs(20), Duration::from_millis(10))
