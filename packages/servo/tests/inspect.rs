@@ -764,3 +764,67 @@ fn parameters_set_between_goals_change_the_next_goal() {
     assert!(!refused[0].successful);
     assert!(refused[0].reason.contains("read-only"), "{refused:?}");
 }
+
+/// The refinement parameters are read at each goal: NGVS's iteration budget and gradient
+/// threshold, and GBS's margin, set between goals on the same berry, change the next one.
+#[test]
+fn refinement_parameters_set_between_goals_change_the_next_goal() {
+    let model = format!(
+        "{}/../../models/accuracy/accuracy_v2.onnx",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let mut world = World::new(vec![(4, [1.30, 0.02, 0.95])]);
+    let _arm = Arm::start();
+    let _servo = spawn_servo_with(&["-p", &format!("model_path:={model}")]);
+    let mut client = ActionClient::<Inspect>::new(&mut world.node, "/inspect").unwrap();
+    let mut inspect = |world: &mut World, method: u8| {
+        let goal = Inspect_Goal {
+            method,
+            ..Default::default()
+        };
+        let (status, result) = run(world, &mut client, goal, |_, _, _, _| true);
+        assert_eq!(status, GoalStatus::STATUS_SUCCEEDED, "{result:?}");
+        result.inspections[0].clone()
+    };
+    let position = |b: &BerryInspection| {
+        let p = &b.final_camera_pose.pose.position;
+        [p.x, p.y, p.z]
+    };
+    let apart = |a: [f64; 3], b: [f64; 3]| {
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    };
+
+    let free = inspect(&mut world, Inspect_Goal::METHOD_NGVS_3D);
+    set_servo(&mut world, "max_iterations", serde_json::json!(1));
+    let one = inspect(&mut world, Inspect_Goal::METHOD_NGVS_3D);
+    assert!(
+        one.refinement_iterations <= 2 && free.refinement_iterations > one.refinement_iterations,
+        "max_iterations 1: {} visits, default: {}",
+        one.refinement_iterations,
+        free.refinement_iterations
+    );
+    set_servo(&mut world, "max_iterations", serde_json::json!(12));
+    // A gradient threshold no gradient reaches: NGVS stops where PBVS left it.
+    set_servo(&mut world, "gradient_threshold", serde_json::json!(1e6));
+    let flat = inspect(&mut world, Inspect_Goal::METHOD_NGVS_3D);
+    assert!(flat.refinement_iterations <= 1, "{flat:?}");
+    set_servo(&mut world, "gradient_threshold", serde_json::json!(0.02));
+
+    // GBS that may move only for a predicted gain of 2 (accuracy is at most 1) stays at
+    // the PBVS pose; one that always moves goes to its best grid position.
+    let pbvs = position(&inspect(&mut world, Inspect_Goal::METHOD_PBVS));
+    set_servo(&mut world, "gbs_min_gain", serde_json::json!(2.0));
+    let stayed = position(&inspect(&mut world, Inspect_Goal::METHOD_GBS));
+    assert!(
+        apart(stayed, pbvs) < 0.002,
+        "GBS moved {:.4} m",
+        apart(stayed, pbvs)
+    );
+    set_servo(&mut world, "gbs_min_gain", serde_json::json!(-1.0));
+    let moved = position(&inspect(&mut world, Inspect_Goal::METHOD_GBS));
+    assert!(
+        apart(moved, pbvs) > 0.002,
+        "GBS stayed: {:.4} m",
+        apart(moved, pbvs)
+    );
+}
