@@ -579,7 +579,10 @@ impl Io {
         let id = self
             .arm
             .send_goal(goal)
-            .map_err(|e| ServoError::Robot(e.to_string()))?;
+            .map_err(|e| ServoError::RobotCall {
+                what: "sending the arm's trajectory goal".into(),
+                source: Box::new(e),
+            })?;
         let deadline = self.clock_ns() + wait(duration + timing.move_timeout);
         loop {
             self.pump();

@@ -60,9 +60,12 @@ pub enum ServoError {
     /// The tracked berry was not among the observations (nothing within the gate).
     #[error("target lost: no berry within {gate_m:.3} m of the last estimate (nearest {nearest})")]
     TargetLost { gate_m: f64, nearest: String },
-    /// The accuracy model failed or answered with the wrong shape.
+    /// The accuracy model answered with the wrong shape or values.
     #[error("accuracy model: {0}")]
     Model(String),
+    /// Running the accuracy model failed; the runtime's error is the source.
+    #[error("accuracy model: {0}")]
+    Inference(#[from] inference::InferenceError),
     /// Perception went silent or gave nothing usable within the observation timeout; the
     /// reason names the input (detections, widest regions, colour, depth, camera_info, TF).
     #[error("perception: {0}")]
@@ -70,6 +73,13 @@ pub enum ServoError {
     /// Moving or observing failed for another reason.
     #[error("robot: {0}")]
     Robot(String),
+    /// A call of the robot's middleware or simulator failed; its error is the source.
+    #[error("robot: {what}: {source}")]
+    RobotCall {
+        what: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     #[error("invalid configuration: {0}")]
     Config(String),
     #[error("cancelled")]

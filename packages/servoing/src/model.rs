@@ -263,7 +263,7 @@ impl OnnxAccuracyModel {
 }
 
 fn model_err(e: inference::InferenceError) -> ServoError {
-    ServoError::Model(e.to_string())
+    ServoError::Inference(e)
 }
 
 impl AccuracyModel for OnnxAccuracyModel {

@@ -179,7 +179,7 @@ impl<'p> SimRobot<'p> {
         let mut frame = self
             .sim
             .render()
-            .map_err(|e| ServoError::Robot(e.to_string()))?;
+            .map_err(|e| robot_call("rendering the camera", e))?;
         if self.noise {
             camera::add_color_noise(
                 &mut frame.rgb,
@@ -218,7 +218,7 @@ impl<'p> SimRobot<'p> {
         let camera = self
             .sim
             .frame_pose(COLOR_OPTICAL_FRAME)
-            .map_err(|e| ServoError::Robot(e.to_string()))?;
+            .map_err(|e| robot_call("the camera's pose", e))?;
         let owner = self.sim.berry_of_geom().to_vec();
         let out = match &mut *self.perception {
             Perception::Truth => self.truth_detections(&frame, &camera, &owner),
@@ -473,7 +473,7 @@ impl Robot for SimRobot<'_> {
             * self
                 .sim
                 .frame_pose(COLOR_OPTICAL_FRAME)
-                .map_err(|e| ServoError::Robot(e.to_string()))?;
+                .map_err(|e| robot_call("the camera's pose", e))?;
         Ok(())
     }
 
@@ -511,5 +511,13 @@ impl Robot for SimRobot<'_> {
             berries: detections.iter().map(|d| d.point).collect(),
             view: Some(view),
         })
+    }
+}
+
+/// A failed simulator call as a [`ServoError::RobotCall`] that keeps the sim's error.
+fn robot_call(what: &str, e: sim::SimError) -> ServoError {
+    ServoError::RobotCall {
+        what: what.into(),
+        source: Box::new(e),
     }
 }
