@@ -611,6 +611,27 @@ def test_fjt_goal_beyond_limit_rejected(live, fjt):
     assert abs(after["j2"] - before["j2"]) < 0.01, f"arm moved after a rejected goal: {before} -> {after}"
 
 
+def test_fjt_tolerances_are_live(live, fjt):
+    """`ros2 param set /sim goal_tolerance 1e-9` (with goal_time 1 ms): the next goal, which the
+    simulated arm ends a few µrad off, aborts with GOAL_TOLERANCE_VIOLATED; with the defaults
+    back, the same goal succeeds."""
+    before = positions_by_name(latest_joint_state(live))
+    q0 = [before[j] for j in JOINTS]
+    goal = fjt_goal([(1.0, with_joint(q0, "j1", q0[0] + 0.1))])
+    try:
+        res = live.param_set(NODE_FQN, {"goal_tolerance": 1e-9, "goal_time": 0.001})
+        assert all(r.successful for r in res), res
+        out = fjt.send_goal(goal, timeout=60.0)
+        assert out.accepted
+        assert out.status == T.GoalStatus.STATUS_ABORTED, (out.status, out.result)
+        assert out.result.error_code == S.FollowJointTrajectory_Result.GOAL_TOLERANCE_VIOLATED, out.result
+    finally:
+        res = live.param_set(NODE_FQN, {"goal_tolerance": 0.02, "goal_time": 2.0})
+        assert all(r.successful for r in res), res
+    out = fjt.send_goal(fjt_goal([(1.0, q0)]), timeout=60.0)
+    assert out.status == T.GoalStatus.STATUS_SUCCEEDED, (out.status, out.result)
+
+
 def test_fjt_cancel_long_goal(live, fjt):
     before = positions_by_name(latest_joint_state(live))
     q0 = [before[j] for j in JOINTS]
@@ -812,8 +833,8 @@ def test_sensors_keep_publishing_after_regenerate(regenerated):
 def test_live_parameters_take_effect_when_set(live):
     """`ros2 param set /sim ...`: the camera noise, the JPEG quality and the compressed copies
     change from the next frame; the world (seed, plants, light...) is read-only and a set of it
-    is refused with the reason. (rate_factor: the next test; the trajectory tolerances are
-    live by the arm_driver's code path, observed in its tests, not here yet.)"""
+    is refused with the reason. (rate_factor: the next test; the trajectory tolerances:
+    test_fjt_tolerances_are_live.)"""
     def frames(topic, typ, n):
         sub = live.subscribe(topic, typ, QOS_SENSOR)
         got = sub.wait(n + 1, FIRST_TIMEOUT, what=topic)
