@@ -283,23 +283,22 @@ impl<P: NodeParams> Node<P> {
         resolved
     }
 
-    fn topic<T: RosMessage>(
+    /// The DDS topic of a resolved ROS name (`rt` prefix, as rmw names them).
+    fn dds_topic(
         &self,
-        name: &str,
+        resolved: &str,
+        dds_type: &str,
         qos: QosClass,
-    ) -> Result<(String, rustdds::Topic), RuntimeError> {
-        let resolved = self.resolve(name);
-        let topic = self
-            .context
+    ) -> Result<rustdds::Topic, RuntimeError> {
+        self.context
             .domain_participant()
             .create_topic(
                 format!("rt{resolved}"),
-                T::DDS_TYPE_NAME.to_owned(),
+                dds_type.to_owned(),
                 &qos.policies(),
                 TopicKind::NoKey,
             )
-            .map_err(|e| crate::dds_call(format!("topic {resolved}"), e))?;
-        Ok((resolved, topic))
+            .map_err(|e| crate::dds_call(format!("topic {resolved}"), e))
     }
 
     pub fn publisher<T: RosMessage>(
@@ -307,7 +306,8 @@ impl<P: NodeParams> Node<P> {
         name: &str,
         qos: QosClass,
     ) -> Result<Publisher<T>, RuntimeError> {
-        let (resolved, topic) = self.topic::<T>(name, qos)?;
+        let resolved = self.resolve(name);
+        let topic = self.dds_topic(&resolved, T::DDS_TYPE_NAME, qos)?;
         self.ros_node
             .create_publisher(&topic, Some(qos.profile()))
             .map_err(|e| crate::dds_call(format!("publisher {resolved}"), e))
@@ -318,7 +318,8 @@ impl<P: NodeParams> Node<P> {
         name: &str,
         qos: QosClass,
     ) -> Result<Subscription<T>, RuntimeError> {
-        let (resolved, topic) = self.topic::<T>(name, qos)?;
+        let resolved = self.resolve(name);
+        let topic = self.dds_topic(&resolved, T::DDS_TYPE_NAME, qos)?;
         self.ros_node
             .create_subscription(&topic, Some(qos.profile()))
             .map_err(|e| crate::dds_call(format!("subscription {resolved}"), e))
@@ -373,16 +374,7 @@ impl<P: NodeParams> crate::component::Endpoints for Node<P> {
         dds_type: &'static str,
         make: &mut dyn FnMut(&mut ros2_client::Node, &rustdds::Topic) -> Result<(), RuntimeError>,
     ) -> Result<(), RuntimeError> {
-        let topic = self
-            .context
-            .domain_participant()
-            .create_topic(
-                format!("rt{resolved}"),
-                dds_type.to_owned(),
-                &qos.policies(),
-                TopicKind::NoKey,
-            )
-            .map_err(|e| crate::dds_call(format!("topic {resolved}"), e))?;
+        let topic = self.dds_topic(resolved, dds_type, qos)?;
         make(&mut self.ros_node, &topic)
     }
 
