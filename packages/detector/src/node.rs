@@ -10,6 +10,7 @@ use interfaces::sensor_msgs::msg::Image;
 use interfaces::std_msgs::msg::Header;
 use interfaces::strawberry_interfaces::msg::StrawberryDetectionArray;
 use interfaces::visualization_msgs::msg::MarkerArray;
+use node_runtime::component::Every;
 use node_runtime::{Component, Context, NodeParams, Output, Ports, QosClass};
 use serde::{Deserialize, Serialize};
 use vision::yolo::DecodeConfig;
@@ -186,7 +187,7 @@ pub struct DetectorNode {
     published: u64,
     /// Wall time spent in the model since the last report (a figure for the log only).
     busy: Duration,
-    last_report_ns: Option<i64>,
+    report: Every,
 }
 
 fn stamp_ns(h: &Header) -> i64 {
@@ -259,7 +260,7 @@ impl DetectorNode {
             processed: 0,
             published: 0,
             busy: Duration::ZERO,
-            last_report_ns: None,
+            report: Every::new(REPORT_PERIOD),
             params,
         })
     }
@@ -408,13 +409,9 @@ impl Component for DetectorNode {
     /// Copies whose raw frame never came, then the periodic report.
     fn on_tick(&mut self, ctx: &mut Context<'_>) {
         self.on_step(ctx);
-        let now = ctx.now_ns();
-        let since = *self.last_report_ns.get_or_insert(now);
-        if now - since < REPORT_PERIOD.as_nanos() as i64 {
+        let Some(secs) = self.report.due(ctx.now_ns()) else {
             return;
-        }
-        let secs = (now - since) as f64 * 1e-9;
-        self.last_report_ns = Some(now);
+        };
         let f = &self.faults;
         let ((colour_raw, colour_copies), (depth_raw, depth_copies)) = self.camera.delivered();
         tracing::info!(

@@ -59,6 +59,33 @@ pub trait Component {
     fn on_shutdown(&mut self, _ctx: &mut Context<'_>) {}
 }
 
+/// Something a component does every `period` of its clock (a periodic log report).
+#[derive(Debug, Clone)]
+pub struct Every {
+    period_ns: i64,
+    last_ns: Option<i64>,
+}
+
+impl Every {
+    pub fn new(period: Duration) -> Self {
+        Every {
+            period_ns: period.as_nanos() as i64,
+            last_ns: None,
+        }
+    }
+
+    /// The seconds since it was last due, once a period has passed since then (the first
+    /// call starts the count); `None` before.
+    pub fn due(&mut self, now_ns: i64) -> Option<f64> {
+        let since = *self.last_ns.get_or_insert(now_ns);
+        if now_ns - since < self.period_ns {
+            return None;
+        }
+        self.last_ns = Some(now_ns);
+        Some((now_ns - since) as f64 * 1e-9)
+    }
+}
+
 /// What a component was given to react with: the time and its outputs.
 pub struct Context<'a> {
     now_ns: i64,
@@ -866,5 +893,24 @@ where
             self.cancel_told.remove(&local);
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_is_due_once_a_period_has_passed_since_it_last_was() {
+        let mut every = Every::new(Duration::from_secs(10));
+        assert_eq!(
+            every.due(5_000_000_000),
+            None,
+            "the first call starts the count"
+        );
+        assert_eq!(every.due(14_000_000_000), None);
+        assert_eq!(every.due(16_000_000_000), Some(11.0));
+        assert_eq!(every.due(25_000_000_000), None);
+        assert_eq!(every.due(26_000_000_000), Some(10.0));
     }
 }

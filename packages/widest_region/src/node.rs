@@ -17,6 +17,7 @@ use interfaces::strawberry_interfaces::msg::{
     StrawberryDetectionArray, WidestRegion, WidestRegionArray,
 };
 use interfaces::visualization_msgs::msg::{Marker, MarkerArray};
+use node_runtime::component::Every;
 use node_runtime::{Component, Context, NodeParams, Output, Ports, QosClass};
 use serde::{Deserialize, Serialize};
 use servoing::{Tracker, TrackerConfig};
@@ -195,7 +196,7 @@ pub struct WidestRegionNode {
     published: u64,
     skipped: u64,
     stand_ins: u64,
-    last_report_ns: Option<i64>,
+    report: Every,
 }
 
 fn load_regressor(params: &Params) -> anyhow::Result<Option<Regressor>> {
@@ -245,7 +246,7 @@ impl WidestRegionNode {
             published: 0,
             skipped: 0,
             stand_ins: 0,
-            last_report_ns: None,
+            report: Every::new(REPORT_PERIOD),
         })
     }
 
@@ -346,10 +347,7 @@ impl Component for WidestRegionNode {
 
     fn on_tick(&mut self, ctx: &mut Context<'_>) {
         self.on_step(ctx);
-        let now = ctx.now_ns();
-        let since = *self.last_report_ns.get_or_insert(now);
-        if now - since >= REPORT_PERIOD.as_nanos() as i64 {
-            self.last_report_ns = Some(now);
+        if self.report.due(ctx.now_ns()).is_some() {
             let (colour, depth) = self.camera.delivered();
             tracing::info!(
                 "{} widest-region sets published ({} with a neighbouring frame standing in for a lost one; colour raw/compressed {}/{}, depth {}/{}), {} inputs skipped",
