@@ -3,39 +3,19 @@
 //! published once, shutdown ends a running goal, and the same run twice is the same to the
 //! byte. (tests/driver.rs runs the node over DDS.)
 
+mod common;
+
 use arm_driver::node::{ArmDriverNode, Params};
-use interfaces::control_msgs::action::{
-    FollowJointTrajectory, FollowJointTrajectory_Goal, FollowJointTrajectory_Result,
-};
+use common::{goal, trajectory};
+use interfaces::control_msgs::action::{FollowJointTrajectory, FollowJointTrajectory_Result};
 use interfaces::sensor_msgs::msg::JointState;
-use interfaces::trajectory_msgs::msg::{JointTrajectory, JointTrajectoryPoint};
 use node_runtime::harness::{Harness, TopicMessage};
-use robot_description::{ARM_JOINTS, HOME};
-use trajectory::secs_to_duration;
+use robot_description::HOME;
 
 const ACTION: &str = arm_controller::ACTION_NAME;
 const S: i64 = 1_000_000_000;
 const START: i64 = 1_000 * S;
 const TARGET: [f64; 5] = [0.3, 0.2, 1.37, 0.1, 0.5];
-
-fn trajectory(target: [f64; 5], seconds: f64) -> JointTrajectory {
-    JointTrajectory {
-        joint_names: ARM_JOINTS.iter().map(|s| (*s).to_owned()).collect(),
-        points: vec![JointTrajectoryPoint {
-            positions: target.to_vec(),
-            time_from_start: secs_to_duration(seconds),
-            ..Default::default()
-        }],
-        ..Default::default()
-    }
-}
-
-fn goal(target: [f64; 5], seconds: f64) -> FollowJointTrajectory_Goal {
-    FollowJointTrajectory_Goal {
-        trajectory: trajectory(target, seconds),
-        ..Default::default()
-    }
-}
 
 fn driver() -> Harness<ArmDriverNode> {
     let params = Params {

@@ -3,17 +3,18 @@
 //! refused, a cancel mid-motion stops the arm, the command-stream watchdog stops it, a bad
 //! backend fails the start with a clear message.
 
+mod common;
+
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use common::{goal, trajectory};
 use interfaces::action_msgs::msg::GoalStatus;
-use interfaces::control_msgs::action::{
-    FollowJointTrajectory, FollowJointTrajectory_Goal, FollowJointTrajectory_Result,
-};
+use interfaces::control_msgs::action::{FollowJointTrajectory, FollowJointTrajectory_Result};
 use interfaces::sensor_msgs::msg::JointState;
 use interfaces::trajectory_msgs::msg::{JointTrajectory, JointTrajectoryPoint};
 use node_runtime::{ActionClient, GoalState, NoParams, Node, QosClass, Subscription};
-use robot_description::{ARM_JOINTS, HOME};
+use robot_description::HOME;
 use trajectory::secs_to_duration;
 
 fn domain() -> u16 {
@@ -88,25 +89,6 @@ impl Peer {
     fn positions_after(&mut self, wait: Duration) -> Vec<f64> {
         std::thread::sleep(wait);
         self.positions().expect("joint states")
-    }
-}
-
-fn trajectory(target: [f64; 5], seconds: f64) -> JointTrajectory {
-    JointTrajectory {
-        joint_names: ARM_JOINTS.iter().map(|s| (*s).to_owned()).collect(),
-        points: vec![JointTrajectoryPoint {
-            positions: target.to_vec(),
-            time_from_start: secs_to_duration(seconds),
-            ..Default::default()
-        }],
-        ..Default::default()
-    }
-}
-
-fn goal(target: [f64; 5], seconds: f64) -> FollowJointTrajectory_Goal {
-    FollowJointTrajectory_Goal {
-        trajectory: trajectory(target, seconds),
-        ..Default::default()
     }
 }
 
