@@ -249,9 +249,7 @@ impl<'a> Context<'a> {
         goal: A::Goal,
     ) -> GoalId {
         *self.goals_sent += 1;
-        let mut id = [0u8; 16];
-        id[..8].copy_from_slice(&self.goals_sent.to_le_bytes());
-        id[8..].copy_from_slice(b"goal-ids");
+        let id = sent_goal_id(*self.goals_sent);
         self.emitted.push(Emitted::Client {
             client: client.index,
             goal: id,
@@ -268,6 +266,15 @@ impl<'a> Context<'a> {
             request: ClientRequest::Cancel,
         });
     }
+}
+
+/// The id of the `n`-th goal (from 1) a driver's component sends through
+/// [`Context::send_goal`]: what a harness test answers the goal under.
+pub fn sent_goal_id(n: u64) -> GoalId {
+    let mut id = [0u8; 16];
+    id[..8].copy_from_slice(&n.to_le_bytes());
+    id[8..].copy_from_slice(b"goal-ids");
+    id
 }
 
 /// A typed handle on one declared action client.
