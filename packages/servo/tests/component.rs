@@ -4,6 +4,8 @@
 //! is captured. Cancels, preemptions and shutdowns act within one tick; runs repeat to the
 //! byte; live timing parameters change the next move.
 
+mod common;
+
 use interfaces::action_msgs::msg::GoalStatus;
 use interfaces::control_msgs::action::{
     FollowJointTrajectory, FollowJointTrajectory_Goal, FollowJointTrajectory_Result,
@@ -250,45 +252,12 @@ impl Rig {
         }
     }
 
-    /// A small colour image (the model's 96 px view fits in it): a red disc (the berry) on
-    /// green, whose place follows the arm's first joint so that the view changes with it.
+    /// The berry's view; its place follows the arm's first joint so that the view changes
+    /// with the arm.
     fn camera(&self) -> (Image, CameraInfo) {
         let stamp = node_runtime::clock::from_nanos(self.h.now_ns());
-        let (w, h) = (320u32, 240u32);
-        let shift = (self.arm.at(self.h.now_ns())[0] * 400.0).rem_euclid(40.0);
-        let mut data = Vec::with_capacity((w * h * 3) as usize);
-        for y in 0..h {
-            for x in 0..w {
-                let (dx, dy) = (x as f64 - 140.0 - shift, y as f64 - 150.0);
-                let berry = dx * dx + dy * dy < 60.0 * 60.0;
-                data.extend(if berry {
-                    [200u8, 30, 40]
-                } else {
-                    [40u8, 120, 50]
-                });
-            }
-        }
-        let header = Header {
-            stamp,
-            frame_id: "camera_color_optical_frame".into(),
-        };
-        let image = Image {
-            header: header.clone(),
-            height: h,
-            width: w,
-            encoding: "rgb8".into(),
-            is_bigendian: 0,
-            step: w * 3,
-            data,
-        };
-        let info = CameraInfo {
-            header,
-            width: w,
-            height: h,
-            k: [300.0, 0.0, 160.0, 0.0, 300.0, 120.0, 0.0, 0.0, 1.0],
-            ..Default::default()
-        };
-        (image, info)
+        let shift = (self.arm.at(self.h.now_ns())[0] * 400.0).rem_euclid(40.0) - 20.0;
+        common::berry_view(stamp, shift)
     }
 
     fn regions(&self) -> WidestRegionArray {
@@ -616,17 +585,17 @@ fn ngvs_on_the_v2_model_refines_and_repeats_to_the_byte() {
     );
     assert!(berry.refinement_iterations >= 1, "{berry:?}");
     assert!(berry.predicted_accuracy > 0.0, "{berry:?}");
-    let ngvs_feedback =
-        a.iter()
-            .filter(|m| m.topic == "/inspect/feedback")
-            .map(|m| {
-                interfaces::cdr::from_bytes::<
+    let ngvs_feedback = a
+        .iter()
+        .filter(|m| m.topic == "/inspect/feedback")
+        .map(|m| {
+            interfaces::cdr::from_bytes::<
                     interfaces::strawberry_interfaces::action::Inspect_Feedback,
                 >(&m.cdr)
                 .unwrap()
-            })
-            .filter(|f| f.phase == "ngvs")
-            .count();
+        })
+        .filter(|f| f.phase == "ngvs")
+        .count();
     assert!(ngvs_feedback >= 1);
     assert_eq!(a, run());
 }

@@ -4,6 +4,8 @@
 //! node_runtime's ActionClient. Faults: an unreachable berry is skipped with its reason,
 //! detections lost mid-servo abort the berry cleanly, a cancel mid-motion stops the arm.
 
+mod common;
+
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -230,39 +232,9 @@ impl World {
                 regions,
             });
         }
-        // A small colour image (the model's 96 px view must fit in it): a red disc (the
-        // berry) on green.
-        let (w, h) = (320u32, 240u32);
-        let mut data = Vec::with_capacity((w * h * 3) as usize);
-        for y in 0..h {
-            for x in 0..w {
-                let (dx, dy) = (x as f64 - 160.0, y as f64 - 150.0);
-                let berry = dx * dx + dy * dy < 60.0 * 60.0;
-                data.extend(if berry {
-                    [200u8, 30, 40]
-                } else {
-                    [40u8, 120, 50]
-                });
-            }
-        }
-        let _ = self.image.publish(Image {
-            header: Header {
-                stamp: stamp.clone(),
-                frame_id: "camera_color_optical_frame".into(),
-            },
-            height: h,
-            width: w,
-            encoding: "rgb8".into(),
-            is_bigendian: 0,
-            step: w * 3,
-            data,
-        });
-        let _ = self.info.publish(CameraInfo {
-            width: w,
-            height: h,
-            k: [300.0, 0.0, 160.0, 0.0, 300.0, 120.0, 0.0, 0.0, 1.0],
-            ..Default::default()
-        });
+        let (image, info) = common::berry_view(stamp.clone(), 0.0);
+        let _ = self.image.publish(image);
+        let _ = self.info.publish(info);
         let _ = self.reading.publish(SpectrometerReading {
             accuracy: 0.93,
             brix: 8.5,
