@@ -20,6 +20,7 @@ pub mod domain_lease;
 pub mod executor;
 pub mod harness;
 pub mod image_transport;
+pub mod lockstep;
 pub mod logging;
 mod node;
 pub mod param_client;

@@ -27,7 +27,7 @@ use robot_description::{ARM_JOINTS, ArmJoints};
 use servoing::{OnnxAccuracyModel, ServoError, View};
 
 use crate::params::Params;
-use crate::worker::{Answer, Ask, Job, Target, Worker};
+use crate::worker::{self, Answer, Ask, Job, Target, Worker};
 
 /// The topics and actions, as the thesis's robot and the sim name them.
 pub mod topics {
@@ -263,7 +263,8 @@ impl ServoNode {
         Ok(ServoNode {
             params,
             has_model: model.is_some(),
-            worker: Worker::spawn(model, Arc::clone(&kin)),
+            worker: worker::spawn(model, Arc::clone(&kin))
+                .map_err(|e| format!("starting the servoing thread: {e}"))?,
             kin,
             ports,
             inspect,

@@ -1,7 +1,8 @@
 //! The goal's servoing, on a thread of its own in lockstep with the component.
 //!
 //! The servoing crate's loops (PBVS, GBS, NGVS) are written against a blocking
-//! [`servoing::Robot`]. Here that robot is a [`Link`]: each move, observation or reading is
+//! [`servoing::Robot`]. Here that robot is a [`Link`] on a [`Lockstep`] thread: each move,
+//! observation or reading is
 //! an [`Ask`] to the component, which carries it out as a state machine on its inputs and
 //! ticks and answers when it is done, cancelled or timed out. The component waits for the
 //! worker's next ask after every answer, so the pair runs as one coroutine: the order of
@@ -9,10 +10,7 @@
 //! repeats exactly. IK and the accuracy model run here; every wait runs in the component.
 
 use std::ops::ControlFlow;
-use std::rc::Rc;
 use std::sync::Arc;
-use std::sync::mpsc::{Receiver, Sender, channel};
-use std::thread::JoinHandle;
 
 use interfaces::builtin_interfaces::msg::Time;
 use interfaces::geometry_msgs::msg::{Point, PointStamped, PoseStamped};
@@ -23,6 +21,7 @@ use interfaces::strawberry_interfaces::msg::{
 };
 use kinematics::Kinematics;
 use nalgebra::Vector3;
+use node_runtime::lockstep::{Asker, Lockstep};
 use robot_description::ArmJoints;
 use servoing::{AccuracyModel, Observation, OnnxAccuracyModel, PbvsConfig, ServoError, Step, View};
 
@@ -82,100 +81,35 @@ pub enum Answer {
 }
 
 /// The component's end of the worker.
-pub struct Worker {
-    jobs: Option<Sender<Job>>,
-    asks: Receiver<Ask>,
-    answers: Sender<Answer>,
-    thread: Option<JoinHandle<()>>,
-}
+pub type Worker = Lockstep<Job, Ask, Answer>;
 
-impl Worker {
-    pub fn spawn(model: Option<OnnxAccuracyModel>, kinematics: Arc<Kinematics>) -> Worker {
-        let (jobs_tx, jobs) = channel::<Job>();
-        let (asks_tx, asks) = channel();
-        let (answers, answers_rx) = channel();
-        let thread = std::thread::Builder::new()
-            .name("servoing".into())
-            .spawn(move || {
-                let channel = Rc::new(Channel {
-                    asks: asks_tx,
-                    answers: answers_rx,
-                });
-                let mut model = model;
-                for job in jobs {
-                    let mut link = Link {
-                        channel: Rc::clone(&channel),
-                        kinematics: Arc::clone(&kinematics),
-                        approach_q: None,
-                    };
-                    let result = run_goal(&mut link, model.as_mut(), &job);
-                    if channel.asks.send(Ask::Done(Box::new(result))).is_err() {
-                        return;
-                    }
-                }
-            })
-            .expect("spawning the servoing thread");
-        Worker {
-            jobs: Some(jobs_tx),
-            asks,
-            answers,
-            thread: Some(thread),
-        }
-    }
-
-    /// Starts `job`; its first ask follows ([`Worker::next`]).
-    pub fn start(&self, job: Job) -> bool {
-        self.jobs.as_ref().is_some_and(|j| j.send(job).is_ok())
-    }
-
-    pub fn answer(&self, answer: Answer) -> bool {
-        self.answers.send(answer).is_ok()
-    }
-
-    /// The worker's next ask; `None` when its thread has ended (a panic).
-    pub fn next(&self) -> Option<Ask> {
-        self.asks.recv().ok()
-    }
-}
-
-impl Drop for Worker {
-    fn drop(&mut self) {
-        // Ending the job queue ends the thread once its goal (if any) has unwound: every
-        // ask it makes now fails, as a cancel.
-        self.jobs = None;
-        if let Some(thread) = self.thread.take() {
-            let (answers, _) = channel();
-            drop(std::mem::replace(&mut self.answers, answers));
-            let _ = thread.join();
-        }
-    }
-}
-
-/// The worker's side of the lockstep.
-struct Channel {
-    asks: Sender<Ask>,
-    answers: Receiver<Answer>,
-}
-
-impl Channel {
-    /// The component's answer; `None` when it is gone (the goal unwinds as cancelled).
-    fn ask(&self, ask: Ask) -> Option<Answer> {
-        self.asks.send(ask).ok()?;
-        self.answers.recv().ok()
-    }
+/// The worker thread: runs each goal on the model and the arm's kinematics.
+pub fn spawn(
+    mut model: Option<OnnxAccuracyModel>,
+    kinematics: Arc<Kinematics>,
+) -> std::io::Result<Worker> {
+    Lockstep::spawn("servoing", move |job: Job, asker: &Asker<Ask, Answer>| {
+        let mut link = Link {
+            asker,
+            kinematics: Arc::clone(&kinematics),
+            approach_q: None,
+        };
+        let result = run_goal(&mut link, model.as_mut(), &job);
+        asker.tell(Ask::Done(Box::new(result)));
+    })
 }
 
 /// The worker's end: a [`servoing::Robot`] whose every call is an ask. The loops take the
-/// robot and the feedback callback both mutably, so the two share the channel.
-struct Link {
-    channel: Rc<Channel>,
+/// robot and the feedback callback both mutably, so the two share the asker.
+struct Link<'a> {
+    asker: &'a Asker<Ask, Answer>,
     kinematics: Arc<Kinematics>,
     approach_q: Option<ArmJoints>,
 }
 
-impl Link {
+impl Link<'_> {
     fn ask(&self, ask: Ask) -> Option<Answer> {
-        self.channel.ask(ask)
+        self.asker.ask(ask)
     }
 
     fn state(&self) -> (Option<ArmJoints>, Time) {
@@ -221,7 +155,7 @@ fn unreachable(e: kinematics::Error) -> ServoError {
     ServoError::Unreachable(format!("{}: {e}", e.reason()))
 }
 
-impl servoing::Robot for Link {
+impl servoing::Robot for Link<'_> {
     fn approach(&mut self, target: [f64; 3], rho: f64) -> servoing::Result<()> {
         let (seed, _) = self.state();
         let q = self
@@ -291,7 +225,7 @@ fn failed(mut result: BerryInspection, e: &ServoError) -> BerryInspection {
 
 /// One berry: PBVS, the refinement, the reading.
 fn inspect_berry(
-    link: &mut Link,
+    link: &mut Link<'_>,
     model: Option<&mut OnnxAccuracyModel>,
     job: &Job,
     target: &Target,
@@ -322,7 +256,7 @@ fn inspect_berry(
         gate: params.track_gate,
     };
     let track_id = target.track_id;
-    let channel = Rc::clone(&link.channel);
+    let asker = link.asker;
     let mut on_step = |step: &Step| -> ControlFlow<()> {
         let (phase, iteration, predicted, gradient) = match step {
             Step::Pbvs { iteration, .. } => ("pbvs", *iteration, 0.0, [0.0, 0.0]),
@@ -347,7 +281,7 @@ fn inspect_berry(
             // The component fills in where the camera is.
             camera_pose: PoseStamped::default(),
         };
-        match channel.ask(Ask::Feedback(Box::new(feedback))) {
+        match asker.ask(Ask::Feedback(Box::new(feedback))) {
             Some(Answer::GoOn(true)) => ControlFlow::Continue(()),
             _ => ControlFlow::Break(()),
         }
