@@ -2,12 +2,12 @@
 //!
 //! The servoing crate's loops (PBVS, GBS, NGVS) are written against a blocking
 //! [`servoing::Robot`]. Here that robot is a [`Link`] on a [`Lockstep`] thread: each move,
-//! observation or reading is
-//! an [`Ask`] to the component, which carries it out as a state machine on its inputs and
-//! ticks and answers when it is done, cancelled or timed out. The component waits for the
-//! worker's next ask after every answer, so the pair runs as one coroutine: the order of
-//! everything is set by the component's inputs, and a run on the harness's mock clock
-//! repeats exactly. IK and the accuracy model run here; every wait runs in the component.
+//! observation or reading is an [`Ask`] to the component, which carries it out as a state
+//! machine on its inputs and ticks and answers when it is done, cancelled or timed out. The
+//! component waits for the worker's next ask after every answer, so the pair runs as one
+//! coroutine: the order of everything is set by the component's inputs, and a run on the
+//! harness's mock clock repeats exactly. IK and the accuracy model run here; every wait runs
+//! in the component.
 
 use std::ops::ControlFlow;
 use std::sync::Arc;
