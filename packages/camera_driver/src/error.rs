@@ -28,6 +28,10 @@ pub enum DriverError {
     Bag { path: PathBuf, message: String },
     #[error("none of the {frames} frames of the source can be published ({reasons})")]
     NothingToPublish { frames: usize, reasons: String },
+    #[error("parameters: {0}")]
+    Params(String),
+    #[error("starting the frame worker: {0}")]
+    Worker(#[source] std::io::Error),
 }
 
 /// Why one frame is skipped (counted and logged; the driver goes on with the next one).

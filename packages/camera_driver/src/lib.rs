@@ -1,6 +1,7 @@
 //! The pure side of `camera_driver`, an emulated Intel RealSense D435 that replays recorded
 //! frames with the interface of the RealSense ROS 2 wrapper (realsense-ros 4.x). No DDS here:
-//! the node binary (`src/main.rs`) only wires these pieces to topics, parameters and QoS.
+//! [`node::CameraDriverNode`] is the node's logic as a component, and the node binary
+//! (`src/main.rs`) only puts it on the DDS executor.
 //!
 //! * [`profile`]: the wrapper's `640x480x30` stream profiles;
 //! * [`calibration`]: the intrinsics YAML (camera_calibration_parsers' format) to `CameraInfo`;
@@ -17,6 +18,7 @@ pub mod calibration;
 mod error;
 pub mod folder;
 pub mod messages;
+pub mod node;
 pub mod pacing;
 pub mod profile;
 

@@ -1,6 +1,8 @@
 //! The two sources on small generated data: an image folder with good and bad frames, and a
 //! rosbag2 MCAP recording written with the `mcap` crate; then a frame to its messages.
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -10,64 +12,17 @@ use camera_driver::folder::FolderSource;
 use camera_driver::messages::{FrameMessages, Options, static_transforms};
 use camera_driver::profile::Profile;
 use camera_driver::{DriverError, FrameError, Source, Streams, calibration, check_frame};
-use image::{ImageBuffer, Luma, Rgb, RgbImage};
 use interfaces::RosMessage;
 use interfaces::builtin_interfaces::msg::Time;
 use interfaces::sensor_msgs::msg::{CameraInfo, Image};
 use interfaces::std_msgs::msg::Header;
 
-const W: u32 = 64;
-const H: u32 = 48;
+use common::{H, W, colour, depth_mm, folder, intrinsics};
+
 const BOTH: Streams = Streams {
     color: true,
     depth: true,
 };
-
-fn intrinsics() -> Intrinsics {
-    Intrinsics::from_fovy(W, H, 42.0)
-}
-
-fn colour(seed: u8) -> RgbImage {
-    RgbImage::from_fn(W, H, |x, y| Rgb([x as u8 * 3, y as u8 * 5, seed]))
-}
-
-fn depth_mm(x: u32, y: u32) -> u16 {
-    if x == 0 { 0 } else { 300 + (x + y) as u16 }
-}
-
-fn depth(w: u32, h: u32) -> ImageBuffer<Luma<u16>, Vec<u16>> {
-    ImageBuffer::from_fn(w, h, |x, y| Luma([depth_mm(x, y)]))
-}
-
-/// Five frames: 0 and 4 good, 1 has an 8-bit depth, 2 a depth of another size, 3 an
-/// unreadable colour file; and one colour image with no depth (5).
-fn folder(dir: &Path) {
-    std::fs::create_dir_all(dir.join("color")).unwrap();
-    std::fs::create_dir_all(dir.join("depth")).unwrap();
-    for i in 0..6u8 {
-        let name = format!("f{i:03}");
-        let c = dir.join("color").join(format!("{name}.png"));
-        if i == 3 {
-            std::fs::write(&c, b"not a png").unwrap();
-        } else {
-            colour(i).save(&c).unwrap();
-        }
-        let d = dir.join("depth").join(format!("{name}.png"));
-        match i {
-            1 => image::GrayImage::from_pixel(W, H, Luma([7]))
-                .save(&d)
-                .unwrap(),
-            2 => depth(W / 2, H / 2).save(&d).unwrap(),
-            5 => {}
-            _ => depth(W, H).save(&d).unwrap(),
-        }
-    }
-    std::fs::write(
-        dir.join("camera_info.yaml"),
-        calibration::to_yaml(&intrinsics(), "camera"),
-    )
-    .unwrap();
-}
 
 fn profile() -> Profile {
     Profile::parse("rgb_camera.color_profile", &format!("{W}x{H}x30")).unwrap()

@@ -111,6 +111,8 @@ pub enum Emitted {
         goal: GoalId,
         request: ClientRequest,
     },
+    /// The component cannot go on (see [`Context::stop_node`]).
+    Stop { reason: String },
 }
 
 /// What a component asks of another node's action server.
@@ -256,6 +258,14 @@ impl<'a> Context<'a> {
             request: ClientRequest::SendGoal(Box::new(goal)),
         });
         id
+    }
+
+    /// The component cannot go on (its source has nothing to publish, say): the driver stops
+    /// running it once this batch is sent, and the node's `main` reports `reason`.
+    pub fn stop_node(&mut self, reason: impl Into<String>) {
+        self.emitted.push(Emitted::Stop {
+            reason: reason.into(),
+        });
     }
 
     /// Asks the server to cancel a goal sent through `client`.

@@ -37,6 +37,8 @@ pub struct Executor<C: Component> {
     emitted: Vec<Emitted>,
     next_tick: Option<Instant>,
     errors: TransientErrors,
+    /// Why the component asked to stop ([`Context::stop_node`]).
+    stopped: Option<String>,
 }
 
 impl<C: Component> Executor<C> {
@@ -100,6 +102,7 @@ impl<C: Component> Executor<C> {
             emitted: Vec::new(),
             next_tick,
             errors: TransientErrors::default(),
+            stopped: None,
         })
     }
 
@@ -112,9 +115,11 @@ impl<C: Component> Executor<C> {
     }
 
     /// Runs until SIGINT / SIGTERM (or [`crate::request_shutdown`]), then lets the component
-    /// end what runs ([`Component::on_shutdown`]) and sends what it said; returns it.
+    /// end what runs ([`Component::on_shutdown`]) and sends what it said; returns it. A
+    /// component that stops the node ([`Context::stop_node`]) ends the spin with
+    /// [`RuntimeError::Stopped`] and its reason.
     pub fn spin(mut self) -> Result<C, RuntimeError> {
-        while self.node.ok() {
+        while self.node.ok() && self.stopped.is_none() {
             self.spin_once();
         }
         let now = to_nanos(&self.node.now());
@@ -124,7 +129,10 @@ impl<C: Component> Executor<C> {
             &mut self.goals_sent,
         ));
         self.send();
-        Ok(self.component)
+        match self.stopped.take() {
+            Some(reason) => Err(RuntimeError::Stopped(reason)),
+            None => Ok(self.component),
+        }
     }
 
     /// One wake-up: waits until an input has data, a tick is due or the parameter services
@@ -226,6 +234,10 @@ impl<C: Component> Executor<C> {
                     let what = format!("action client {}", self.client_names[client]);
                     let result = self.clients[client].request(goal, request);
                     self.errors.check(&what, result);
+                }
+                Emitted::Stop { reason } => {
+                    tracing::error!("stopping: {reason}");
+                    self.stopped.get_or_insert(reason);
                 }
             }
         }

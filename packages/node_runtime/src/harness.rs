@@ -40,6 +40,8 @@ pub struct Harness<C: Component> {
     goals_sent: u64,
     /// Outputs that did not serialize as their port's type (a component bug).
     pub unencodable: u64,
+    /// Why the component stopped the node ([`crate::Context::stop_node`]), if it did.
+    pub stopped: Option<String>,
 }
 
 impl<C: Component> Harness<C> {
@@ -56,6 +58,7 @@ impl<C: Component> Harness<C> {
             captured: Vec::new(),
             goals_sent: 0,
             unencodable: 0,
+            stopped: None,
         }
     }
 
@@ -240,6 +243,10 @@ impl<C: Component> Harness<C> {
                         time_ns: self.now_ns,
                         cdr,
                     })
+                }
+                Emitted::Stop { reason } => {
+                    self.stopped.get_or_insert(reason);
+                    continue;
                 }
                 Emitted::Client {
                     client,

@@ -104,4 +104,7 @@ pub enum RuntimeError {
     },
     #[error("decode: {0}")]
     Decode(String),
+    /// The component stopped the node ([`Context::stop_node`]): why.
+    #[error("{0}")]
+    Stopped(String),
 }
