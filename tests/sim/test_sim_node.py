@@ -837,8 +837,10 @@ def test_live_parameters_take_effect_when_set(live):
     test_fjt_tolerances_are_live.)"""
     def frames(topic, typ, n):
         sub = live.subscribe(topic, typ, QOS_SENSOR)
-        got = sub.wait(n + 1, FIRST_TIMEOUT, what=topic)
-        return got[1:]   # the first may predate the set
+        # Up to three frames may predate the set: one being encoded, one queued for the
+        # image thread, one delivered before the subscription matched.
+        got = sub.wait(n + 3, FIRST_TIMEOUT, what=topic)
+        return got[3:]
 
     def set_ok(values):
         res = live.param_set(NODE_FQN, values)
