@@ -16,7 +16,7 @@ use std::time::Duration;
 
 use interfaces::action_msgs::msg::{GoalStatus, GoalStatusArray};
 use interfaces::builtin_interfaces::msg::Time;
-use interfaces::{RosAction, RosMessage};
+use interfaces::{RosAction, RosMessage, RosService};
 use ros2_client::{Publisher, Subscription};
 
 use crate::action::{ActionEvent, ActionServer, GoalId};
@@ -113,6 +113,23 @@ pub enum Emitted {
     },
     /// The component cannot go on (see [`Context::stop_node`]).
     Stop { reason: String },
+    Response {
+        service: usize,
+        call: CallId,
+        response: Box<dyn Any + Send>,
+    },
+}
+
+/// Which call of a service a response answers: the driver's count of calls (the executor
+/// keeps the DDS request id behind it; a harness test picks its own).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct CallId(pub u64);
+
+/// A call of one of the component's services.
+#[derive(Debug, Clone)]
+pub struct ServiceCall<Req> {
+    pub call: CallId,
+    pub request: Req,
 }
 
 /// What a component asks of another node's action server.
@@ -260,6 +277,20 @@ impl<'a> Context<'a> {
         id
     }
 
+    /// Answers `call` of the service behind `port`.
+    pub fn respond<S: RosService>(
+        &mut self,
+        port: ServicePort<S>,
+        call: CallId,
+        response: S::Response,
+    ) {
+        self.emitted.push(Emitted::Response {
+            service: port.index,
+            call,
+            response: Box::new(response),
+        });
+    }
+
     /// The component cannot go on (its source has nothing to publish, say): the driver stops
     /// running it once this batch is sent, and the node's `main` reports `reason`.
     pub fn stop_node(&mut self, reason: impl Into<String>) {
@@ -299,6 +330,40 @@ impl<A> Clone for ActionClientPort<A> {
     }
 }
 impl<A> Copy for ActionClientPort<A> {}
+
+/// A typed handle on one declared service.
+pub struct ServicePort<S> {
+    index: usize,
+    _type: PhantomData<fn(S)>,
+}
+
+impl<S> Clone for ServicePort<S> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<S> Copy for ServicePort<S> {}
+
+type WrapCall<I> = Box<dyn Fn(CallId, Box<dyn Any>) -> Option<I> + Send>;
+type ServeService<I> =
+    dyn Fn(&mut dyn Endpoints, &str) -> Result<Box<dyn ServiceDriver<I>>, RuntimeError>;
+
+/// A declared service: how to serve it over DDS, how to hand a call to the component, how
+/// to write its responses as CDR (the harness's captures).
+pub struct ServiceServerPort<I> {
+    pub name: String,
+    pub type_name: &'static str,
+    serve: Box<ServeService<I>>,
+    call: WrapCall<I>,
+    encode: Encode,
+}
+
+impl<I> ServiceServerPort<I> {
+    /// A response as CDR; `None` when it is not this service's response type.
+    pub fn encode(&self, response: &(dyn Any + Send)) -> Option<Vec<u8>> {
+        (self.encode)(response)
+    }
+}
 
 /// A typed handle on one declared action server.
 pub struct ActionPort<A> {
@@ -397,6 +462,7 @@ pub struct Ports<I> {
     outputs: Vec<OutputPort>,
     action_servers: Vec<ActionServerPort<I>>,
     action_clients: Vec<ActionClientSpec<I>>,
+    services: Vec<ServiceServerPort<I>>,
 }
 
 impl<I> Default for Ports<I> {
@@ -406,6 +472,7 @@ impl<I> Default for Ports<I> {
             outputs: Vec::new(),
             action_servers: Vec::new(),
             action_clients: Vec::new(),
+            services: Vec::new(),
         }
     }
 }
@@ -508,6 +575,78 @@ impl<I: 'static> Ports<I> {
             index: self.action_servers.len() - 1,
             _type: PhantomData,
         }
+    }
+
+    /// Serve service `name`; each call reaches the component as `wrap(call)`, and it
+    /// answers through [`Context::respond`] (at once or later: a call may wait for work).
+    pub fn service<S: RosService + 'static>(
+        &mut self,
+        name: &str,
+        wrap: fn(ServiceCall<S::Request>) -> I,
+    ) -> ServicePort<S> {
+        self.services.push(ServiceServerPort {
+            name: name.to_owned(),
+            type_name: S::TYPE_NAME,
+            serve: Box::new(move |endpoints, resolved| {
+                let mut made = None;
+                endpoints.with_node(&mut |node, _| {
+                    made = Some(crate::service::ServiceServer::<S>::new::<S>(
+                        node, resolved,
+                    )?);
+                    Ok(())
+                })?;
+                let server =
+                    made.ok_or_else(|| RuntimeError::Dds(format!("{resolved} not made")))?;
+                Ok(Box::new(TypedService::<S, I> {
+                    server,
+                    wrap,
+                    calls: 0,
+                    pending: Default::default(),
+                }) as Box<dyn ServiceDriver<I>>)
+            }),
+            call: Box::new(move |call, request| {
+                request.downcast::<S::Request>().ok().map(|request| {
+                    wrap(ServiceCall {
+                        call,
+                        request: *request,
+                    })
+                })
+            }),
+            encode: Box::new(|response| {
+                response
+                    .downcast_ref::<S::Response>()
+                    .and_then(|r| interfaces::cdr::to_vec(r).ok())
+            }),
+        });
+        ServicePort {
+            index: self.services.len() - 1,
+            _type: PhantomData,
+        }
+    }
+
+    pub fn services(&self) -> &[ServiceServerPort<I>] {
+        &self.services
+    }
+
+    /// A call of the service `name`, as the component takes it; `None` when it serves no
+    /// such service or the request is of another type.
+    pub fn service_call(&self, name: &str, call: CallId, request: Box<dyn Any>) -> Option<I> {
+        self.services
+            .iter()
+            .find(|p| p.name == name)
+            .and_then(|p| (p.call)(call, request))
+    }
+
+    pub(crate) fn serve_services(
+        &self,
+        endpoints: &mut dyn Endpoints,
+        resolved: &[String],
+    ) -> Result<Vec<Box<dyn ServiceDriver<I>>>, RuntimeError> {
+        self.services
+            .iter()
+            .zip(resolved)
+            .map(|(p, name)| (p.serve)(endpoints, name))
+            .collect()
     }
 
     pub fn action_servers(&self) -> &[ActionServerPort<I>] {
@@ -910,6 +1049,45 @@ where
             self.cancel_told.remove(&local);
         }
         out
+    }
+}
+
+/// A service over DDS, as the executor drives it.
+pub(crate) trait ServiceDriver<I> {
+    /// The calls waiting.
+    fn poll(&mut self) -> Vec<I>;
+    fn respond(&mut self, call: CallId, response: Box<dyn Any + Send>) -> Result<(), String>;
+}
+
+struct TypedService<S: RosService, I> {
+    server: crate::service::ServiceServer<S>,
+    wrap: fn(ServiceCall<S::Request>) -> I,
+    calls: u64,
+    /// The DDS request behind each call not answered yet.
+    pending: std::collections::BTreeMap<CallId, crate::service::RequestId>,
+}
+
+impl<S: RosService, I> ServiceDriver<I> for TypedService<S, I> {
+    fn poll(&mut self) -> Vec<I> {
+        let mut out = Vec::new();
+        while let Some((id, request)) = self.server.try_recv() {
+            self.calls += 1;
+            let call = CallId(self.calls);
+            self.pending.insert(call, id);
+            out.push((self.wrap)(ServiceCall { call, request }));
+        }
+        out
+    }
+
+    fn respond(&mut self, call: CallId, response: Box<dyn Any + Send>) -> Result<(), String> {
+        let id = self
+            .pending
+            .remove(&call)
+            .ok_or_else(|| format!("no call {call:?} waiting for an answer"))?;
+        let response = response
+            .downcast::<S::Response>()
+            .map_err(|_| "a response of another type".to_string())?;
+        self.server.reply(&id, &response).map_err(|e| e.to_string())
     }
 }
 

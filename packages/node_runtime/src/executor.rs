@@ -10,7 +10,7 @@ use mio::{Events, Interest, Poll, Token};
 
 use crate::clock::to_nanos;
 use crate::component::{
-    ActionDriver, ClientDriver, Component, Context, Emitted, InputSource, OutputSink,
+    ActionDriver, ClientDriver, Component, Context, Emitted, InputSource, OutputSink, ServiceDriver,
 };
 use crate::param_services::ParamServices;
 use crate::{Node, RuntimeError, TransientErrors};
@@ -28,6 +28,8 @@ pub struct Executor<C: Component> {
     action_names: Vec<String>,
     clients: Vec<Box<dyn ClientDriver<C::Input>>>,
     client_names: Vec<String>,
+    service_ports: Vec<Box<dyn ServiceDriver<C::Input>>>,
+    service_names: Vec<String>,
     goals_sent: u64,
     topics: Vec<String>,
     input_topics: Vec<String>,
@@ -70,6 +72,12 @@ impl<C: Component> Executor<C> {
             .map(|p| node.resolve(&p.name))
             .collect();
         let clients = ports.connect(&mut node, &client_names)?;
+        let service_names: Vec<String> = ports
+            .services()
+            .iter()
+            .map(|p| node.resolve(&p.name))
+            .collect();
+        let service_ports = ports.serve_services(&mut node, &service_names)?;
         let poll = Poll::new().map_err(|source| RuntimeError::Io {
             what: "the readiness poll".into(),
             source,
@@ -93,6 +101,8 @@ impl<C: Component> Executor<C> {
             action_names,
             clients,
             client_names,
+            service_ports,
+            service_names,
             goals_sent: 0,
             topics: output_names,
             input_topics: input_names,
@@ -167,6 +177,13 @@ impl<C: Component> Executor<C> {
                     .on_input(update, &mut Context::new(now, emitted, goals_sent));
             }
         }
+        for service in &mut self.service_ports {
+            for call in service.poll() {
+                took = true;
+                self.component
+                    .on_input(call, &mut Context::new(now, emitted, goals_sent));
+            }
+        }
         for action in &mut self.actions {
             for event in action.poll(stamp.clone()) {
                 took = true;
@@ -233,6 +250,15 @@ impl<C: Component> Executor<C> {
                 } => {
                     let what = format!("action client {}", self.client_names[client]);
                     let result = self.clients[client].request(goal, request);
+                    self.errors.check(&what, result);
+                }
+                Emitted::Response {
+                    service,
+                    call,
+                    response,
+                } => {
+                    let what = format!("{} response", self.service_names[service]);
+                    let result = self.service_ports[service].respond(call, response);
                     self.errors.check(&what, result);
                 }
                 Emitted::Stop { reason } => {

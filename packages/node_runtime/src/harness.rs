@@ -173,6 +173,26 @@ impl<C: Component> Harness<C> {
         }
     }
 
+    /// A call of the component's service `service` at `time_ns`; its response is captured
+    /// as an output on `<service>/response` (the response's CDR).
+    pub fn feed_call<S: interfaces::RosService + 'static>(
+        &mut self,
+        service: &str,
+        time_ns: i64,
+        call: crate::component::CallId,
+        request: S::Request,
+    ) -> Fed {
+        self.advance_to(time_ns);
+        match self
+            .component
+            .ports()
+            .service_call(service, call, Box::new(request))
+        {
+            Some(input) => self.take(input),
+            None => Fed::NotAnInput,
+        }
+    }
+
     /// The node stopping: [`Component::on_shutdown`] at the current time.
     pub fn shutdown(&mut self) {
         self.component.on_shutdown(&mut Context::new(
@@ -247,6 +267,17 @@ impl<C: Component> Harness<C> {
                 Emitted::Stop { reason } => {
                     self.stopped.get_or_insert(reason);
                     continue;
+                }
+                Emitted::Response {
+                    service, response, ..
+                } => {
+                    let port = &ports.services()[service];
+                    port.encode(response.as_ref()).map(|cdr| TopicMessage {
+                        topic: format!("{}/response", port.name),
+                        type_name: port.type_name.to_owned(),
+                        time_ns: self.now_ns,
+                        cdr,
+                    })
                 }
                 Emitted::Client {
                     client,
