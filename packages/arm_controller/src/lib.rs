@@ -88,6 +88,39 @@ pub trait GoalReplies {
     fn canceled(&mut self, id: &GoalId, result: FollowJointTrajectory_Result);
 }
 
+/// A [`TrajectoryCore`]'s goal answers through a component's context, on its
+/// FollowJointTrajectory action port (arm_driver's and sim_node's components).
+pub struct ContextReplies<'c, 'a> {
+    pub ctx: &'c mut node_runtime::Context<'a>,
+    pub port: node_runtime::component::ActionPort<FollowJointTrajectory>,
+}
+
+impl GoalReplies for ContextReplies<'_, '_> {
+    fn accept(&mut self, id: &GoalId, _stamp: &Time) -> Result<(), Error> {
+        self.ctx.accept(self.port, *id);
+        Ok(())
+    }
+    fn reject(&mut self, id: &GoalId, _stamp: &Time) -> Result<(), Error> {
+        self.ctx.reject(self.port, *id);
+        Ok(())
+    }
+    fn feedback(&mut self, id: &GoalId, feedback: FollowJointTrajectory_Feedback) {
+        self.ctx.feedback(self.port, *id, feedback);
+    }
+    fn succeed(&mut self, id: &GoalId, result: FollowJointTrajectory_Result) {
+        let status = interfaces::action_msgs::msg::GoalStatus::STATUS_SUCCEEDED;
+        self.ctx.end(self.port, *id, status, result);
+    }
+    fn abort(&mut self, id: &GoalId, result: FollowJointTrajectory_Result) {
+        let status = interfaces::action_msgs::msg::GoalStatus::STATUS_ABORTED;
+        self.ctx.end(self.port, *id, status, result);
+    }
+    fn canceled(&mut self, id: &GoalId, result: FollowJointTrajectory_Result) {
+        let status = interfaces::action_msgs::msg::GoalStatus::STATUS_CANCELED;
+        self.ctx.end(self.port, *id, status, result);
+    }
+}
+
 /// Answers that cannot be sent are logged by the server and the goal's client times out:
 /// the controller goes on either way (only accept and reject stop a goal from starting).
 impl GoalReplies for ActionServer<FollowJointTrajectory> {

@@ -6,20 +6,15 @@
 use std::time::Duration;
 
 use anyhow::Context as _;
-use arm_controller::{GoalReplies, Tolerances, TrajectoryCore, messages};
-use interfaces::action_msgs::msg::GoalStatus;
-use interfaces::builtin_interfaces::msg::Time;
-use interfaces::control_msgs::action::{
-    FollowJointTrajectory, FollowJointTrajectory_Feedback, FollowJointTrajectory_Goal,
-    FollowJointTrajectory_Result,
-};
+use arm_controller::{ContextReplies, Tolerances, TrajectoryCore, messages};
+use interfaces::control_msgs::action::{FollowJointTrajectory, FollowJointTrajectory_Goal};
 use interfaces::sensor_msgs::msg::JointState;
 use interfaces::std_msgs::msg::String as RosString;
 use interfaces::tf2_msgs::msg::TFMessage;
 use interfaces::trajectory_msgs::msg::JointTrajectory;
 use node_runtime::component::ActionPort;
 use node_runtime::{
-    ActionEvent, Component, Context, GoalId, NodeParams, Output, Ports, QosClass, TransientErrors,
+    ActionEvent, Component, Context, NodeParams, Output, Ports, QosClass, TransientErrors,
 };
 use robot_description::RobotDescription;
 use serde::{Deserialize, Serialize};
@@ -154,38 +149,6 @@ pub struct ArmDriverNode {
     errors: TransientErrors,
 }
 
-/// The goal answers of the core, through the component's context.
-struct Replies<'c, 'a> {
-    ctx: &'c mut Context<'a>,
-    port: ActionPort<FollowJointTrajectory>,
-}
-
-impl GoalReplies for Replies<'_, '_> {
-    fn accept(&mut self, id: &GoalId, _stamp: &Time) -> Result<(), arm_controller::Error> {
-        self.ctx.accept(self.port, *id);
-        Ok(())
-    }
-    fn reject(&mut self, id: &GoalId, _stamp: &Time) -> Result<(), arm_controller::Error> {
-        self.ctx.reject(self.port, *id);
-        Ok(())
-    }
-    fn feedback(&mut self, id: &GoalId, feedback: FollowJointTrajectory_Feedback) {
-        self.ctx.feedback(self.port, *id, feedback);
-    }
-    fn succeed(&mut self, id: &GoalId, result: FollowJointTrajectory_Result) {
-        self.ctx
-            .end(self.port, *id, GoalStatus::STATUS_SUCCEEDED, result);
-    }
-    fn abort(&mut self, id: &GoalId, result: FollowJointTrajectory_Result) {
-        self.ctx
-            .end(self.port, *id, GoalStatus::STATUS_ABORTED, result);
-    }
-    fn canceled(&mut self, id: &GoalId, result: FollowJointTrajectory_Result) {
-        self.ctx
-            .end(self.port, *id, GoalStatus::STATUS_CANCELED, result);
-    }
-}
-
 fn secs(ctx: &Context<'_>) -> f64 {
     ctx.now_ns() as f64 * 1e-9
 }
@@ -271,10 +234,10 @@ impl Component for ArmDriverNode {
         let stamp = ctx.now();
         let port = self.follow;
         let result = match input {
-            Input::Command(t) => self.core.command(t, now, &mut Replies { ctx, port }),
+            Input::Command(t) => self.core.command(t, now, &mut ContextReplies { ctx, port }),
             Input::Follow(event) => {
                 self.core
-                    .on_event(*event, now, &stamp, &mut Replies { ctx, port })
+                    .on_event(*event, now, &stamp, &mut ContextReplies { ctx, port })
             }
         };
         self.errors.check("arm controller", result);
@@ -317,7 +280,7 @@ impl Component for ArmDriverNode {
             now,
             &state.positions,
             &state.velocities,
-            &mut Replies { ctx, port },
+            &mut ContextReplies { ctx, port },
         );
         self.errors.check("arm controller", updated);
         if now >= self.next_state {
@@ -352,7 +315,7 @@ impl Component for ArmDriverNode {
             let held = self.core.hold(
                 &state.positions,
                 "the arm driver is shutting down",
-                &mut Replies { ctx, port },
+                &mut ContextReplies { ctx, port },
             );
             self.errors.check("arm controller", held);
         }
