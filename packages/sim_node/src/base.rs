@@ -1,34 +1,26 @@
 //! The Thorvald base in the sim node: `/cmd_vel` (Twist, or TwistStamped as Nav2 in Jazzy sends
-//! with `enable_stamped_cmd_vel`) into [`mobile_base::BaseDriver`], the robot's root moved to
+//! with `enable_stamped_cmd_vel`, both taken by the component) into [`mobile_base::BaseDriver`], the robot's root moved to
 //! its true pose every tick, `/odom` and TF `odom → base_footprint` from its odometry.
 
 use interfaces::builtin_interfaces::msg::Time;
-use interfaces::geometry_msgs::msg::{
-    PoseWithCovariance, Twist, TwistStamped, TwistWithCovariance, Vector3,
-};
+use interfaces::geometry_msgs::msg::{PoseWithCovariance, Twist, TwistWithCovariance, Vector3};
 use interfaces::nav_msgs::msg::Odometry;
 use interfaces::std_msgs::msg::Header;
 use mobile_base::{BaseDriver, BaseLimits, OdometryNoise, Pose2, Twist2};
 use nalgebra::Isometry3;
-use node_runtime::{Node, NodeParams, QosClass, Subscription};
 use sim::Sim;
 
 pub const CMD_VEL: &str = "/cmd_vel";
 pub const ODOM: &str = "/odom";
 
-enum Commands {
-    Plain(Subscription<Twist>),
-    Stamped(Subscription<TwistStamped>),
-}
-
 pub struct Base {
     pub driver: BaseDriver,
-    commands: Commands,
     pub bad_commands: u64,
     moved: bool,
 }
 
-fn twist2(t: &Twist) -> Twist2 {
+/// A `/cmd_vel` message (Twist or TwistStamped's twist) as the base takes it.
+pub fn twist2(t: &Twist) -> Twist2 {
     Twist2 {
         forward: t.linear.x,
         left: t.linear.y,
@@ -37,50 +29,24 @@ fn twist2(t: &Twist) -> Twist2 {
 }
 
 impl Base {
-    pub fn new<P: NodeParams>(
-        node: &mut Node<P>,
-        limits: BaseLimits,
-        seed: u64,
-        stamped: bool,
-    ) -> anyhow::Result<Base> {
-        let commands = if stamped {
-            Commands::Stamped(node.subscription(CMD_VEL, QosClass::Reliable)?)
-        } else {
-            Commands::Plain(node.subscription(CMD_VEL, QosClass::Reliable)?)
-        };
+    pub fn new(limits: BaseLimits, seed: u64) -> Result<Base, String> {
         Ok(Base {
-            driver: BaseDriver::new(limits, OdometryNoise::default(), seed)
-                .map_err(anyhow::Error::msg)?,
-            commands,
+            driver: BaseDriver::new(limits, OdometryNoise::default(), seed)?,
             bad_commands: 0,
             moved: false,
         })
     }
 
-    /// Take the waiting commands (the newest wins), step the base by `dt` and move the robot.
-    pub fn tick(&mut self, sim: &mut Sim, dt: f64, now: f64) {
-        loop {
-            let next = match &self.commands {
-                Commands::Plain(s) => s.take().map(|m| m.map(|(t, _)| twist2(&t))),
-                Commands::Stamped(s) => s.take().map(|m| m.map(|(t, _)| twist2(&t.twist))),
-            };
-            match next {
-                Ok(Some(t)) => {
-                    if let Err(e) = self.driver.command(t, now) {
-                        self.bad_commands += 1;
-                        tracing::warn!("{CMD_VEL} refused ({} so far): {e}", self.bad_commands);
-                    }
-                }
-                Ok(None) => break,
-                Err(e) => {
-                    self.bad_commands += 1;
-                    tracing::warn!(
-                        "undecodable {CMD_VEL} ({} so far): {e:?}",
-                        self.bad_commands
-                    );
-                }
-            }
+    /// A `/cmd_vel` command at `now` (the newest wins).
+    pub fn command(&mut self, t: Twist2, now: f64) {
+        if let Err(e) = self.driver.command(t, now) {
+            self.bad_commands += 1;
+            tracing::warn!("{CMD_VEL} refused ({} so far): {e}", self.bad_commands);
         }
+    }
+
+    /// Step the base by `dt` and move the robot.
+    pub fn tick(&mut self, sim: &mut Sim, dt: f64, now: f64) {
         let was = self.driver.pose();
         self.driver.step(dt, now);
         if self.driver.pose() != was || self.moved {

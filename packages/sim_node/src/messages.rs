@@ -2,7 +2,9 @@
 
 use interfaces::builtin_interfaces::msg::Time;
 use interfaces::geometry_msgs::msg::Point;
-use interfaces::sensor_msgs::msg::{Image, JointState, LaserScan, Range, RegionOfInterest};
+use interfaces::sensor_msgs::msg::{
+    CameraInfo, CompressedImage, Image, JointState, LaserScan, Range, RegionOfInterest,
+};
 use interfaces::std_msgs::msg::Header;
 use interfaces::strawberry_interfaces::msg::{
     BerryGroundTruth, GroundTruthArray, SpectrometerReading,
@@ -17,7 +19,7 @@ use spectrometer::{Reading, SpectrometerGeometry};
 
 use transforms::transform_stamped;
 
-use crate::{Params, Publishers, publish};
+use crate::params::Params;
 
 /// The sim's world frame, where odometry starts at the base's placement: `odom` drifts from
 /// the world only as the base's wheel odometry does (/sim/ground_truth is the world's).
@@ -189,26 +191,19 @@ pub struct CameraJob {
     compressed: Option<u8>,
 }
 
-/// Ground truth and camera_info here (the sim is this thread's); the images for `images` to
-/// add noise to, build, encode and publish.
-pub fn publish_camera(
-    p: &Publishers,
+/// Ground truth and camera_info now (they need the sim); the images for [`images`] to add
+/// noise to, build and encode.
+pub fn camera_job(
     sim: &Sim,
     frame: Frame,
     stamp: &Time,
     intrinsics: &camera::Intrinsics,
     params: &Params,
-) -> CameraJob {
+) -> (GroundTruthArray, CameraInfo, CameraJob) {
     let h = header(stamp, COLOR_FRAME);
-    publish(
-        &p.ground_truth,
-        ground_truth(sim, &frame, &h, intrinsics),
-        "/sim/ground_truth",
-    );
+    let truth = ground_truth(sim, &frame, &h, intrinsics);
     let info = intrinsics.camera_info(h.clone());
-    publish(&p.color_info, info.clone(), "color camera_info");
-    publish(&p.depth_info, info, "depth camera_info");
-    CameraJob {
+    let job = CameraJob {
         header: h,
         width: frame.width as u32,
         height: frame.height as u32,
@@ -218,13 +213,22 @@ pub fn publish_camera(
         compressed: params
             .publish_compressed
             .then_some(params.jpeg_quality as u8),
-    }
+    };
+    (truth, info, job)
+}
+
+/// One frame's images: raw colour and depth, and their image_transport copies when asked.
+pub struct Images {
+    pub color: Image,
+    pub depth: Image,
+    pub color_compressed: Option<CompressedImage>,
+    pub depth_compressed: Option<CompressedImage>,
 }
 
 /// Sensor noise (thesis Table 5.1), image messages, JPEG and PNG: the costly part of a frame
 /// (1.2 million Gaussian draws alone), on its own thread so that physics and the next render
 /// go on meanwhile. `rng` is this thread's: frames come in order, so the noise is seeded.
-pub fn images(p: &Publishers, job: CameraJob, rng: &mut StdRng) {
+pub fn images(job: CameraJob, rng: &mut StdRng) -> Option<Images> {
     let CameraJob {
         header: h,
         width: w,
@@ -244,26 +248,27 @@ pub fn images(p: &Publishers, job: CameraJob, rng: &mut StdRng) {
         camera::add_color_noise(&mut rgb, camera::THESIS_COLOR_NOISE_STD, rng);
         camera::add_depth_noise(&mut depth, &camera::DepthNoise::thesis_d435(), rng);
     }
-    let color = match camera::rgb8_image(h.clone(), w, hgt, rgb) {
-        Ok(image) => image,
-        Err(e) => return tracing::error!("colour image: {e}"),
-    };
-    let depth = match camera::depth_16uc1_mm(h, w, hgt, &depth, DEPTH_MIN_M, DEPTH_MAX_M) {
-        Ok(image) => image,
-        Err(e) => return tracing::error!("depth image: {e}"),
-    };
+    let color = camera::rgb8_image(h.clone(), w, hgt, rgb)
+        .map_err(|e| tracing::error!("colour image: {e}"))
+        .ok()?;
+    let depth = camera::depth_16uc1_mm(h, w, hgt, &depth, DEPTH_MIN_M, DEPTH_MAX_M)
+        .map_err(|e| tracing::error!("depth image: {e}"))
+        .ok()?;
+    let (mut color_compressed, mut depth_compressed) = (None, None);
     if let Some(quality) = compressed {
-        match camera::compressed_jpeg(&color, quality) {
-            Ok(c) => publish(&p.color_compressed, c, "compressed colour"),
-            Err(e) => tracing::warn!("JPEG: {e}"),
-        }
-        match camera::compressed_depth_png(&depth) {
-            Ok(c) => publish(&p.depth_compressed, c, "compressedDepth"),
-            Err(e) => tracing::warn!("PNG depth: {e}"),
-        }
+        color_compressed = camera::compressed_jpeg(&color, quality)
+            .map_err(|e| tracing::warn!("JPEG: {e}"))
+            .ok();
+        depth_compressed = camera::compressed_depth_png(&depth)
+            .map_err(|e| tracing::warn!("PNG depth: {e}"))
+            .ok();
     }
-    publish(&p.color, color, "colour image");
-    publish(&p.depth, depth, "depth image");
+    Some(Images {
+        color,
+        depth,
+        color_compressed,
+        depth_compressed,
+    })
 }
 
 /// Per berry visible in `frame`: class, mask, widest region and true Brix.
