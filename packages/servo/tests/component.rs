@@ -599,3 +599,117 @@ fn ngvs_on_the_v2_model_refines_and_repeats_to_the_byte() {
     assert!(ngvs_feedback >= 1);
     assert_eq!(a, run());
 }
+
+/// One refinement goal on the v2 model from the same start: the arm's moves (their target
+/// joints) and the berry's result. Runs repeat exactly, so two runs differ only by `params`.
+fn refine(method: u8, params: Params) -> (Vec<Vec<f64>>, BerryInspection) {
+    let model = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../models/accuracy/accuracy_v2.onnx"
+    );
+    let model = OnnxAccuracyModel::load(model, 1).unwrap();
+    let mut rig = Rig::with_model(vec![(1, REACHABLE)], params, Some(model));
+    rig.images = true;
+    rig.step();
+    let goal = Inspect_Goal {
+        method,
+        ..Default::default()
+    };
+    rig.send(goal_id(1), goal);
+    rig.run_until(120.0, |r| !r.ends().is_empty());
+    let moves = rig
+        .all_outputs
+        .iter()
+        .filter(|m| m.topic == SEND_GOAL)
+        .map(|m| {
+            let g: FollowJointTrajectory_Goal = interfaces::cdr::from_bytes(&m.cdr).unwrap();
+            g.trajectory.points.last().unwrap().positions.clone()
+        })
+        .collect();
+    let (_, result, _) = rig.ends().remove(0);
+    (moves, result.inspections[0].clone())
+}
+
+/// The refinement parameters are read at each goal: the uncertainty gates, the NGVS end-pose
+/// rule and the 3D GBS grid each change what the next goal does.
+#[test]
+fn refinement_parameters_change_the_next_goal() {
+    let gbs = Inspect_Goal::METHOD_GBS;
+    let ngvs = Inspect_Goal::METHOD_NGVS_3D;
+    // GBS always moving (as the thesis), ungated: the baseline of the GBS checks.
+    let moving = Params {
+        gbs_min_gain: -1.0,
+        ..params()
+    };
+    let (base_moves, _) = refine(gbs, moving.clone());
+    // A confidence gate no prediction clears: GBS stays at the PBVS pose.
+    let gated = Params {
+        gbs_confidence: 1e6,
+        ..moving.clone()
+    };
+    let (gated_moves, _) = refine(gbs, gated);
+    assert!(
+        gated_moves.len() < base_moves.len(),
+        "gbs_confidence: {} moves, ungated {}",
+        gated_moves.len(),
+        base_moves.len()
+    );
+    // The planar grid and a wider distance range pick other displacements.
+    for (name, changed) in [
+        (
+            "gbs_distance_steps",
+            Params {
+                gbs_distance_steps: 1,
+                ..moving.clone()
+            },
+        ),
+        (
+            "gbs_half_distance",
+            Params {
+                gbs_half_distance: 0.05,
+                ..moving.clone()
+            },
+        ),
+    ] {
+        let (moves, _) = refine(gbs, changed);
+        assert_ne!(moves, base_moves, "{name} changed nothing");
+    }
+
+    let (ngvs_moves, ngvs_berry) = refine(ngvs, params());
+    // NGVS steps only when the heads agree by this margin: with an impossible one it stays.
+    let (gated_moves, gated_berry) = refine(
+        ngvs,
+        Params {
+            ngvs_confidence: 1e6,
+            ..params()
+        },
+    );
+    assert!(
+        gated_moves.len() < ngvs_moves.len(),
+        "ngvs_confidence: {} moves, ungated {} ({ngvs_berry:?} / {gated_berry:?})",
+        gated_moves.len(),
+        ngvs_moves.len()
+    );
+    for (name, changed) in [
+        (
+            "ngvs_selection",
+            Params {
+                ngvs_selection: servoing::NgvsSelection::Confident,
+                ..params()
+            },
+        ),
+        (
+            "max_iterations",
+            Params {
+                max_iterations: 1,
+                ..params()
+            },
+        ),
+    ] {
+        let (moves, berry) = refine(ngvs, changed);
+        assert!(
+            moves != ngvs_moves || berry.predicted_accuracy != ngvs_berry.predicted_accuracy,
+            "{name} changed nothing"
+        );
+    }
+}
