@@ -86,6 +86,9 @@ struct Rig {
     base_blocked: bool,
     /// The base confirms cancels at once.
     base_confirms_cancels: bool,
+    /// Perception publishes widest regions; the servo answers its goals.
+    perceiving: bool,
+    servo_answers: bool,
     drives: usize,
     cancels: Vec<String>,
     answers: Vec<TopicMessage>,
@@ -94,12 +97,16 @@ struct Rig {
 
 impl Rig {
     fn new() -> Rig {
+        Rig::with(params())
+    }
+
+    fn with(params: Params) -> Rig {
         let kinematics = Kinematics::load_default().unwrap();
         let footprint_to_base_link = kinematics
             .description()
             .fixed_transform("base_footprint", "base_link")
             .unwrap();
-        let node = RowInspectorNode::new(params(), kinematics).unwrap();
+        let node = RowInspectorNode::new(params, kinematics).unwrap();
         Rig {
             h: Harness::new(node, START),
             sent: 0,
@@ -113,6 +120,8 @@ impl Rig {
             footprint_to_base_link,
             base_blocked: false,
             base_confirms_cancels: true,
+            perceiving: true,
+            servo_answers: true,
             drives: 0,
             cancels: Vec::new(),
             answers: Vec::new(),
@@ -231,8 +240,11 @@ impl Rig {
     /// Ends the client goals due by now.
     fn finish_due(&mut self) {
         let now = self.h.now_ns();
-        let (due, rest): (Vec<Pending>, Vec<Pending>) =
-            self.pending.drain(..).partition(|p| p.ends <= now);
+        let servo_answers = self.servo_answers;
+        let (due, rest): (Vec<Pending>, Vec<Pending>) = self
+            .pending
+            .drain(..)
+            .partition(|p| p.ends <= now && (servo_answers || p.action != topics::INSPECT));
         self.pending = rest;
         for p in due {
             match p.action {
@@ -355,7 +367,7 @@ impl Rig {
             };
             self.feed(topics::JOINTS, &joints);
         }
-        if tick % 10 == 0 {
+        if tick % 10 == 0 && self.perceiving {
             let regions = WidestRegionArray {
                 header: Header {
                     stamp: node_runtime::clock::from_nanos(now),
@@ -567,4 +579,238 @@ fn live_timeouts_apply_to_the_next_goal() {
     rig.send(goal_id(2), row_goal());
     rig.run_until(300.0, |r| r.ends().len() == 2);
     assert_eq!(rig.ends()[1].0, "succeeded", "{:?}", rig.ends()[1].1);
+}
+
+/// What one row goal did from the same start with `params` (and the goal's method): the
+/// navigation goals' poses, the arm's targets and move times, the servo's methods, the end.
+struct Run {
+    drives: Vec<[f64; 3]>,
+    arm: Vec<(Vec<f64>, f64)>,
+    methods: Vec<u8>,
+    kind: String,
+    result: InspectRow_Result,
+    seconds: f64,
+}
+
+fn run_row(params: Params, tweak: impl FnOnce(&mut Rig), goal: InspectRow_Goal) -> Run {
+    let mut rig = Rig::with(params);
+    tweak(&mut rig);
+    rig.step();
+    let started = rig.h.now_ns();
+    rig.send(goal_id(1), goal);
+    rig.run_until(600.0, |r| !r.ends().is_empty());
+    let (kind, result, time) = rig.ends().remove(0);
+    let sent = |action: &str| -> Vec<&TopicMessage> {
+        let topic = format!("{action}/send_goal");
+        rig.all.iter().filter(|m| m.topic == topic).collect()
+    };
+    let drives = sent(topics::NAVIGATE)
+        .iter()
+        .map(|m| {
+            let g: NavigateToPose_Goal = interfaces::cdr::from_bytes(&m.cdr).unwrap();
+            let p = g.pose.pose.position;
+            [p.x, p.y, g.pose.pose.orientation.z]
+        })
+        .collect();
+    let arm = sent(topics::ARM)
+        .iter()
+        .map(|m| {
+            let g: interfaces::control_msgs::action::FollowJointTrajectory_Goal =
+                interfaces::cdr::from_bytes(&m.cdr).unwrap();
+            let p = g.trajectory.points.last().unwrap();
+            let t = p.time_from_start.sec as f64 + p.time_from_start.nanosec as f64 * 1e-9;
+            (p.positions.clone(), t)
+        })
+        .collect();
+    let methods = sent(topics::INSPECT)
+        .iter()
+        .map(|m| {
+            let g: interfaces::strawberry_interfaces::action::Inspect_Goal =
+                interfaces::cdr::from_bytes(&m.cdr).unwrap();
+            g.method
+        })
+        .collect();
+    Run {
+        drives,
+        arm,
+        methods,
+        kind,
+        result,
+        seconds: (time - started) as f64 * 1e-9,
+    }
+}
+
+// Every parameter of the row inspector is live: set before a goal, it changes what that goal
+// does (the layout of the stops, the arm's views and speed, the waits, the method, the
+// report). Each run starts from the same state, and runs repeat exactly, so a difference is
+// the parameter's. (Three tests, so that they run side by side.)
+
+#[test]
+fn the_stop_layout_parameters_change_the_next_goal() {
+    let base = run_row(params(), |_| {}, row_goal());
+    assert_eq!(base.kind, "succeeded");
+    // The stop layout: the fruit band, the standoff range and rho.
+    for (name, changed) in [
+        (
+            "fruit_height",
+            Params {
+                fruit_height: vec![1.0, 1.15],
+                ..params()
+            },
+        ),
+        (
+            "fruit_depth",
+            Params {
+                fruit_depth: vec![-0.08, 0.0],
+                ..params()
+            },
+        ),
+        (
+            "standoff_range",
+            Params {
+                standoff_range: vec![1.0, 1.05],
+                ..params()
+            },
+        ),
+        (
+            "rho",
+            Params {
+                rho: 0.25,
+                ..params()
+            },
+        ),
+    ] {
+        let run = run_row(changed, |_| {}, row_goal());
+        assert!(
+            run.drives != base.drives || run.arm != base.arm,
+            "{name} changed neither the stops nor the arm's poses"
+        );
+    }
+    // No standing beyond the row's ends: other stops.
+    let flush = run_row(
+        Params {
+            aisle_margin: 0.0,
+            ..params()
+        },
+        |_| {},
+        row_goal(),
+    );
+    assert_ne!(flush.drives, base.drives, "aisle_margin 0");
+}
+
+#[test]
+fn the_arm_and_wait_parameters_change_the_next_goal() {
+    let base = run_row(params(), |_| {}, row_goal());
+    // The arm's views and its speed.
+    let far = run_row(
+        Params {
+            overview_rhos: vec![0.5],
+            ..params()
+        },
+        |_| {},
+        row_goal(),
+    );
+    assert_ne!(far.arm, base.arm, "overview_rhos");
+    let slow = run_row(
+        Params {
+            speed_fraction: params().speed_fraction / 2.0,
+            ..params()
+        },
+        |_| {},
+        row_goal(),
+    );
+    assert!(
+        (slow.arm[0].1 / base.arm[0].1 - 2.0).abs() < 0.05,
+        "speed_fraction halved: {} s -> {} s",
+        base.arm[0].1,
+        slow.arm[0].1
+    );
+    // The waits: settling before a look, a silent perception, a silent servo.
+    let settled = run_row(
+        Params {
+            settle_time: 1.0,
+            ..params()
+        },
+        |_| {},
+        row_goal(),
+    );
+    assert!(settled.seconds > base.seconds + 1.0, "settle_time");
+    let blind = |timeout: f64| {
+        run_row(
+            Params {
+                observe_timeout: timeout,
+                ..params()
+            },
+            |r| r.perceiving = false,
+            row_goal(),
+        )
+    };
+    let (short, long) = (blind(0.5), blind(2.0));
+    assert!(
+        long.seconds > short.seconds + 1.0,
+        "observe_timeout: {} / {}",
+        short.seconds,
+        long.seconds
+    );
+    let mute = |timeout: f64| {
+        run_row(
+            Params {
+                inspect_timeout: timeout,
+                ..params()
+            },
+            |r| r.servo_answers = false,
+            row_goal(),
+        )
+    };
+    let (short, long) = (mute(1.0), mute(4.0));
+    assert!(
+        long.seconds > short.seconds + 2.0,
+        "inspect_timeout: {} / {}",
+        short.seconds,
+        long.seconds
+    );
+}
+
+#[test]
+fn the_method_and_report_parameters_change_the_next_goal() {
+    // The method for goals that leave it out of range.
+    let unset = InspectRow_Goal {
+        method: 255,
+        ..row_goal()
+    };
+    let pbvs = run_row(
+        Params {
+            method: row_inspector::Method::Pbvs,
+            ..params()
+        },
+        |_| {},
+        unset.clone(),
+    );
+    let gbs = run_row(
+        Params {
+            method: row_inspector::Method::Gbs,
+            ..params()
+        },
+        |_| {},
+        unset,
+    );
+    assert!(pbvs.methods.iter().all(|m| *m == 0), "{:?}", pbvs.methods);
+    assert!(gbs.methods.contains(&1), "{:?}", gbs.methods);
+    // The report.
+    let dir = tempfile::tempdir().unwrap();
+    let reported = run_row(
+        Params {
+            report_dir: dir.path().display().to_string(),
+            ..params()
+        },
+        |_| {},
+        row_goal(),
+    );
+    let unreported = run_row(params(), |_| {}, row_goal());
+    assert!(unreported.result.report_path.is_empty());
+    assert!(
+        std::path::Path::new(&reported.result.report_path).exists(),
+        "{}",
+        reported.result.report_path
+    );
 }
