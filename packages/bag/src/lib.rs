@@ -35,8 +35,20 @@ pub enum BagError {
     },
     #[error("MCAP: {0}")]
     Mcap(#[from] mcap::McapError),
-    #[error("YAML: {0}")]
-    Yaml(String),
+    /// YAML that did not parse or serialize; `what` names the document.
+    #[error("YAML: {what}: {source}")]
+    Yaml {
+        what: String,
+        #[source]
+        source: serde_yaml::Error,
+    },
+    /// metadata.yaml of a version this reader does not know.
+    #[error("{file}: version {version} is newer than {supported}")]
+    MetadataVersion {
+        file: &'static str,
+        version: u32,
+        supported: u32,
+    },
     #[error(
         "no message definition for type '{0}' (not one of the stack's interfaces and none was given)"
     )]

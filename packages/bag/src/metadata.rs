@@ -133,25 +133,34 @@ impl BagMetadata {
 
     /// The YAML of the body alone (what goes in the MCAP `rosbag2` metadata record).
     pub fn to_body_yaml(&self) -> Result<String, BagError> {
-        serde_yaml::to_string(self).map_err(|e| BagError::Yaml(e.to_string()))
+        serde_yaml::to_string(self).map_err(|source| BagError::Yaml {
+            what: "bag metadata".into(),
+            source,
+        })
     }
 
     pub fn to_file_yaml(&self) -> Result<String, BagError> {
         serde_yaml::to_string(&MetadataFile {
             rosbag2_bagfile_information: self.clone(),
         })
-        .map_err(|e| BagError::Yaml(e.to_string()))
+        .map_err(|source| BagError::Yaml {
+            what: METADATA_FILE.into(),
+            source,
+        })
     }
 
     pub fn from_file_yaml(text: &str) -> Result<Self, BagError> {
-        let file: MetadataFile = serde_yaml::from_str(text)
-            .map_err(|e| BagError::Yaml(format!("{METADATA_FILE}: {e}")))?;
+        let file: MetadataFile = serde_yaml::from_str(text).map_err(|source| BagError::Yaml {
+            what: METADATA_FILE.into(),
+            source,
+        })?;
         let m = file.rosbag2_bagfile_information;
         if m.version > METADATA_VERSION {
-            return Err(BagError::Yaml(format!(
-                "{METADATA_FILE}: version {} is newer than {METADATA_VERSION}",
-                m.version
-            )));
+            return Err(BagError::MetadataVersion {
+                file: METADATA_FILE,
+                version: m.version,
+                supported: METADATA_VERSION,
+            });
         }
         Ok(m)
     }

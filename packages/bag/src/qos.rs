@@ -171,7 +171,10 @@ pub fn profiles_to_yaml(profiles: &[Qos]) -> Result<String, BagError> {
     if profiles.is_empty() {
         return Ok(String::new());
     }
-    let text = serde_yaml::to_string(profiles).map_err(|e| BagError::Yaml(e.to_string()))?;
+    let text = serde_yaml::to_string(profiles).map_err(|source| BagError::Yaml {
+        what: "offered_qos_profiles".into(),
+        source,
+    })?;
     Ok(text.trim_end().to_owned())
 }
 
@@ -181,8 +184,10 @@ pub fn profiles_from_yaml(text: &str) -> Result<Vec<Qos>, BagError> {
     if text.trim().is_empty() {
         return Ok(Vec::new());
     }
-    let value: serde_yaml::Value = serde_yaml::from_str(text)
-        .map_err(|e| BagError::Yaml(format!("offered_qos_profiles: {e}")))?;
+    let value: serde_yaml::Value = serde_yaml::from_str(text).map_err(|source| BagError::Yaml {
+        what: "offered_qos_profiles".into(),
+        source,
+    })?;
     profiles_from_value(&value)
 }
 
@@ -190,8 +195,10 @@ pub(crate) fn profiles_from_value(value: &serde_yaml::Value) -> Result<Vec<Qos>,
     match value {
         serde_yaml::Value::Null => Ok(Vec::new()),
         serde_yaml::Value::String(s) => profiles_from_yaml(s),
-        v => serde_yaml::from_value(v.clone())
-            .map_err(|e| BagError::Yaml(format!("offered_qos_profiles: {e}"))),
+        v => serde_yaml::from_value(v.clone()).map_err(|source| BagError::Yaml {
+            what: "offered_qos_profiles".into(),
+            source,
+        }),
     }
 }
 

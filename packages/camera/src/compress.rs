@@ -162,7 +162,7 @@ pub fn decode_compressed(msg: &CompressedImage) -> Result<Image, ImageError> {
         .filter(|enc| !enc.is_empty());
     let picture = image::ImageReader::new(Cursor::new(&msg.data))
         .with_guessed_format()
-        .map_err(|e| ImageError::Codec(e.to_string()))?;
+        .map_err(ImageError::Read)?;
     let Some(ImageFormat::Jpeg | ImageFormat::Png) = picture.format() else {
         return Err(ImageError::UnsupportedFormat(msg.format.clone()));
     };

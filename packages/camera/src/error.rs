@@ -4,7 +4,7 @@
 ///
 /// Every malformed message a subscriber can receive maps to one of these; nothing in this
 /// crate panics on bad input.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum ImageError {
     /// The `encoding` field names an encoding this crate does not handle.
     #[error("unsupported image encoding {encoding:?} (supported: {supported})")]
@@ -48,11 +48,19 @@ pub enum ImageError {
     },
     /// The JPEG/PNG encoder or decoder failed.
     #[error("codec error: {0}")]
-    Codec(String),
+    Codec(#[from] image::ImageError),
+    /// Reading the compressed bytes failed (guessing their format).
+    #[error("reading the compressed image: {0}")]
+    Read(#[from] std::io::Error),
+    /// The encoder's thread panicked.
+    #[error("the {0} encoder panicked")]
+    EncoderPanicked(&'static str),
 }
 
-impl From<image::ImageError> for ImageError {
-    fn from(e: image::ImageError) -> Self {
-        ImageError::Codec(e.to_string())
+/// Errors compare by what they hold, the codec's and the reader's by what they say (those
+/// have no equality of their own): tests and callers match on the variant and its fields.
+impl PartialEq for ImageError {
+    fn eq(&self, other: &Self) -> bool {
+        format!("{self:?}") == format!("{other:?}")
     }
 }

@@ -35,7 +35,7 @@ pub enum DriverError {
 }
 
 /// Why one frame is skipped (counted and logged; the driver goes on with the next one).
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, PartialEq, thiserror::Error)]
 pub enum FrameError {
     #[error("cannot read {path:?}: {message}")]
     Unreadable { path: PathBuf, message: String },

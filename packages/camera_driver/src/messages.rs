@@ -170,9 +170,8 @@ impl FrameMessages {
                     .transpose();
                 (jpeg.join(), png)
             });
-            color_compressed = jpeg.map_err(|_| {
-                FrameError::Image(camera::ImageError::Codec("JPEG encoder panicked".into()))
-            })??;
+            color_compressed =
+                jpeg.map_err(|_| FrameError::Image(camera::ImageError::EncoderPanicked("JPEG")))??;
             depth_compressed = png?;
         }
         let points = if options.pointcloud && depth.is_some() {

@@ -46,11 +46,11 @@ use robot_description::{ARM_JOINTS, ArmJoints, RobotDescription, frames, isometr
 pub use robot_description::sensor_geometry::{INSPECTION_DISTANCE, RHO};
 
 /// Everything that can go wrong: loading, and every reason a goal is unreachable.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, Clone, thiserror::Error)]
 pub enum Error {
     /// The robot description could not be loaded or lacks a frame this crate needs.
     #[error("robot description: {0}")]
-    Description(String),
+    Description(#[source] std::sync::Arc<robot_description::Error>),
     /// The URDF's geometry breaks an assumption the goals rely on (said which).
     #[error("arm geometry: {0}")]
     Geometry(String),
@@ -262,7 +262,15 @@ impl Clone for Kinematics {
 }
 
 fn desc(e: robot_description::Error) -> Error {
-    Error::Description(e.to_string())
+    Error::Description(std::sync::Arc::new(e))
+}
+
+/// Errors compare by what they hold (the description's error, which has no equality of its
+/// own, by what it says).
+impl PartialEq for Error {
+    fn eq(&self, other: &Self) -> bool {
+        format!("{self:?}") == format!("{other:?}")
+    }
 }
 
 fn wrap_into(value: f64, lower: f64, upper: f64) -> Option<f64> {

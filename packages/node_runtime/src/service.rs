@@ -367,11 +367,11 @@ impl<Req: RosMessage, Resp: RosMessage> DualServer<Req, Resp> {
             RequestMapping::Enhanced => Vec::new(),
         };
         bytes.extend(cdr::to_body(response).map_err(|e| crate::dds_call("encoding a reply", e))?);
-        let failed = |e: String| RuntimeError::Dds(format!("reply on {}: {e}", self.name));
+        let what = || format!("reply on {}", self.name);
         match &self.endpoints {
             Endpoints::Node(server) => server
                 .send_response(id.identity.into(), RawRequest(bytes))
-                .map_err(|e| failed(format!("{e:?}"))),
+                .map_err(|e| crate::dds_call(what(), e)),
             Endpoints::Participant { writer, .. } => {
                 let options = WriteOptionsBuilder::new()
                     .source_timestamp(Timestamp::now())
@@ -385,7 +385,7 @@ impl<Req: RosMessage, Resp: RosMessage> DualServer<Req, Resp> {
                         options.build(),
                     )
                     .map(|_| ())
-                    .map_err(|e| failed(e.to_string()))
+                    .map_err(|e| crate::dds_call(what(), e))
             }
         }
     }

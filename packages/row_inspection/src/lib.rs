@@ -30,10 +30,27 @@ pub enum RowError {
     BadGoal(String),
     #[error("unreachable: {0}")]
     Unreachable(String),
-    #[error("robot description: {0}")]
-    Robot(String),
     #[error("report: {0}")]
     Report(String),
     #[error("writing {0}: {1}")]
     Io(String, #[source] std::io::Error),
+    #[error("robot description: {0}")]
+    Description(#[from] robot_description::Error),
+    /// Writing the report failed (JSON, PNG, a plot, the font); the error is the source.
+    #[error("report: {what}: {source}")]
+    ReportCall {
+        what: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+}
+
+/// `RowError::ReportCall` of `what`, for `map_err`.
+pub(crate) fn report_failed<E: std::error::Error + Send + Sync + 'static>(
+    what: &'static str,
+) -> impl FnOnce(E) -> RowError {
+    move |e| RowError::ReportCall {
+        what: what.into(),
+        source: Box::new(e),
+    }
 }

@@ -121,8 +121,7 @@ impl<'k> Reach<'k> {
     pub fn new(kinematics: &'k Kinematics) -> Result<Self, RowError> {
         let footprint_to_base_link = kinematics
             .description()
-            .fixed_transform("base_footprint", "base_link")
-            .map_err(|e| RowError::Robot(e.to_string()))?;
+            .fixed_transform("base_footprint", "base_link")?;
         Ok(Reach {
             kinematics,
             footprint_to_base_link,

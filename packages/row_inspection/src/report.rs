@@ -214,8 +214,7 @@ impl RowReport {
             Ok::<_, RowError>(path)
         };
         write("row_report.csv", &self.to_csv())?;
-        let json = serde_json::to_string_pretty(self)
-            .map_err(|e| RowError::Report(format!("JSON: {e}")))?;
+        let json = serde_json::to_string_pretty(self).map_err(crate::report_failed("JSON"))?;
         write("row_report.json", &json)?;
         write("row_report.html", &self.to_html()?)
     }
@@ -447,7 +446,10 @@ impl RowReport {
 
 /// The figures' labels need a registered font (plot_font: DejaVu Sans from the system).
 fn fonts() -> Result<(), RowError> {
-    plot_font::register_sans().map_err(|e| RowError::Report(e.to_string()))
+    plot_font::register_sans().map_err(|e| RowError::ReportCall {
+        what: "the plot font".into(),
+        source: e.into(),
+    })
 }
 
 fn plot_err(e: impl std::fmt::Display) -> RowError {
@@ -537,7 +539,7 @@ pub fn annotate(
         .ok_or_else(|| RowError::Report("image buffer".into()))?;
     let mut png = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .map_err(|e| RowError::Report(format!("PNG: {e}")))?;
+        .map_err(crate::report_failed("PNG"))?;
     Ok(png)
 }
 

@@ -70,6 +70,14 @@ pub enum ServoError {
     /// reason names the input (detections, widest regions, colour, depth, camera_info, TF).
     #[error("perception: {0}")]
     Perception(String),
+    /// A perception stage (the detector, the widest-region regressor) failed; its error is
+    /// the source.
+    #[error("perception: {what}: {source}")]
+    PerceptionCall {
+        what: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// Moving or observing failed for another reason.
     #[error("robot: {0}")]
     Robot(String),

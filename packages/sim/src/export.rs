@@ -171,8 +171,11 @@ pub fn full_silhouette_widest(
         .map(|(v, (lo, hi))| [(lo + hi) / 2.0, *v as f64])
 }
 
-fn write_err(path: &Path, e: impl std::fmt::Display) -> SimError {
-    SimError::Render(format!("writing {}: {e}", path.display()))
+fn write_err<E: std::error::Error + Send + Sync + 'static>(path: &Path, e: E) -> SimError {
+    SimError::Call {
+        what: format!("writing {}", path.display()),
+        source: Box::new(e),
+    }
 }
 
 /// Export; returns (images, instances, crops) written.

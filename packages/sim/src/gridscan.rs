@@ -104,7 +104,8 @@ pub fn scan_world(
     rng: &mut StdRng,
 ) -> Result<Vec<Position>, SimError> {
     let images = out.join("images");
-    std::fs::create_dir_all(&images).map_err(|e| SimError::Render(e.to_string()))?;
+    std::fs::create_dir_all(&images)
+        .map_err(crate::failed(format!("creating {}", images.display())))?;
     let base = sim.frame_pose("base_link")?;
     let owner = sim.berry_of_geom().to_vec();
     let k = crate::intrinsics();
@@ -179,11 +180,11 @@ pub fn scan_world(
             let name = format!("s{}_b{:03}_{index:03}.png", sim.world.seed, berry.id);
             view_image
                 .save(images.join(&name))
-                .map_err(|e| SimError::Render(e.to_string()))?;
+                .map_err(crate::failed(format!("writing {name}")))?;
             let depth_name = format!("s{}_b{:03}_{index:03}_depth.png", sim.world.seed, berry.id);
             depth_mm
                 .save(images.join(&depth_name))
-                .map_err(|e| SimError::Render(e.to_string()))?;
+                .map_err(crate::failed(format!("writing {depth_name}")))?;
             positions.push(Position {
                 world_seed: sim.world.seed,
                 berry: berry.id,
@@ -212,10 +213,7 @@ pub type DepthMm = ImageBuffer<Luma<u16>, Vec<u16>>;
 /// and the URDF's projector offset.
 pub fn training_view(sim: &Sim, frame: &crate::Frame) -> Result<(RgbImage, DepthMm), SimError> {
     let k = crate::intrinsics();
-    let below = sim
-        .description
-        .projector_below_camera()
-        .map_err(|e| SimError::Robot(e.to_string()))?;
+    let below = sim.description.projector_below_camera()?;
     let size = (frame.width as u32, frame.height as u32);
     let view = servoing::frame_view(
         &frame.rgb,
@@ -225,7 +223,7 @@ pub fn training_view(sim: &Sim, frame: &crate::Frame) -> Result<(RgbImage, Depth
         below,
         RHO,
     )
-    .map_err(|e| SimError::Render(format!("view crop: {e}")))?;
+    .map_err(crate::failed("the view crop"))?;
     let rgb = RgbImage::from_raw(view.side, view.side, view.rgb).expect("crop size");
     let depth = ImageBuffer::from_raw(view.side, view.side, view.depth_mm.expect("depth given"))
         .expect("crop size");
@@ -373,7 +371,10 @@ impl GridExport {
     /// loses at most the world it was on), then merge if every world is done.
     pub fn run(&self, progress: &dyn Fn(u64)) -> Result<GridSummary, SimError> {
         let out = &self.out;
-        let io = |e: std::io::Error| SimError::Render(format!("{}: {e}", out.display()));
+        let io = |e: std::io::Error| SimError::Call {
+            what: out.display().to_string(),
+            source: Box::new(e),
+        };
         let (index, count) = self.shard;
         if count == 0 || index >= count {
             return Err(SimError::Render(format!(
@@ -439,7 +440,10 @@ impl GridExport {
     /// positions.jsonl, the pairs of each split and DATASET.json (the card) from every world.
     fn merge(&self, worlds: &[WorldDone]) -> Result<(usize, usize), SimError> {
         let out = &self.out;
-        let io = |e: std::io::Error| SimError::Render(format!("{}: {e}", out.display()));
+        let io = |e: std::io::Error| SimError::Call {
+            what: out.display().to_string(),
+            source: Box::new(e),
+        };
         let mut all: Vec<Position> = Vec::new();
         for w in worlds {
             let text =

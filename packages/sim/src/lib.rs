@@ -28,10 +28,31 @@ pub enum SimError {
     Render(String),
     #[error("world: {0}")]
     World(String),
-    #[error("robot description: {0}")]
-    Robot(String),
     #[error("no frame or body named '{0}' in the model")]
     UnknownFrame(String),
+    #[error("robot description: {0}")]
+    Description(#[from] robot_description::Error),
+    #[error("kinematics: {0}")]
+    Kinematics(#[from] kinematics::Error),
+    /// A call that failed (reading pixels, writing a file, cropping a view); its error is
+    /// the source.
+    #[error("{what}: {source}")]
+    Call {
+        what: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+}
+
+/// `SimError::Call` of `what`, for `map_err`.
+pub(crate) fn failed<E: std::error::Error + Send + Sync + 'static>(
+    what: impl Into<String>,
+) -> impl FnOnce(E) -> SimError {
+    let what = what.into();
+    move |e| SimError::Call {
+        what,
+        source: Box::new(e),
+    }
 }
 
 /// Image size of the D435 colour stream the sim renders.
@@ -68,8 +89,7 @@ fn err(e: impl std::fmt::Debug) -> SimError {
 impl Sim {
     /// A new simulation of world `seed`. Rendering starts lazily (it needs an EGL context).
     pub fn new(seed: u64, params: &WorldParams) -> Result<Sim, SimError> {
-        let description =
-            RobotDescription::load_default().map_err(|e| SimError::Robot(e.to_string()))?;
+        let description = RobotDescription::load_default()?;
         Self::with_robot(seed, params, description, RobotPlacement::default())
     }
 
@@ -113,8 +133,7 @@ impl Sim {
         let base_mocap = usize::try_from(model.body_mocapid()[root])
             .map_err(|_| SimError::Model("the robot's root body is not a mocap body".into()))?;
         let data = MjData::new(Arc::clone(&model));
-        let kinematics = kinematics::Kinematics::new(description.clone())
-            .map_err(|e| SimError::Robot(e.to_string()))?;
+        let kinematics = kinematics::Kinematics::new(description.clone())?;
         let mut sim = Sim {
             world,
             description,

@@ -229,7 +229,7 @@ impl Renderer {
         let t = Instant::now();
         self.segment_context
             .read_pixels(Some(&mut self.raw_ids), None, &viewport)
-            .map_err(|e| SimError::Render(e.to_string()))?;
+            .map_err(crate::failed("reading the segmentation pixels"))?;
         times.read += t.elapsed();
         let t = Instant::now();
         convert_ids(&self.raw_ids, &self.geom_of_id, w, &mut frame.geom);
@@ -241,7 +241,7 @@ impl Renderer {
                 Some(&mut self.raw_depth),
                 &viewport,
             )
-            .map_err(|e| SimError::Render(e.to_string()))?;
+            .map_err(crate::failed("reading the colour and depth pixels"))?;
         times.read += t.elapsed();
         let t = Instant::now();
         convert_colour_and_depth(

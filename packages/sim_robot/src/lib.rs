@@ -409,9 +409,13 @@ fn pipeline_detections(
         rgb: &frame.rgb,
         depth_m: Some(&depth),
     };
-    let found = detector
-        .detect(&input, Some(intrinsics))
-        .map_err(|e| ServoError::Perception(format!("detector: {e}")))?;
+    let found =
+        detector
+            .detect(&input, Some(intrinsics))
+            .map_err(|e| ServoError::PerceptionCall {
+                what: "detector".into(),
+                source: Box::new(e),
+            })?;
     let berries: Vec<&detector::Detection> = found
         .iter()
         .filter(|d| matches!(d.class_name.as_str(), "ripe" | "unripe"))
@@ -428,7 +432,10 @@ fn pipeline_detections(
         Some(&rgb),
         &inputs,
     )
-    .map_err(|e| ServoError::Perception(format!("widest_region: {e}")))?;
+    .map_err(|e| ServoError::PerceptionCall {
+        what: "widest_region".into(),
+        source: Box::new(e),
+    })?;
     let mut out = Vec::new();
     for (((mask, bbox), uv), found) in inputs.iter().zip(pixels).zip(&berries) {
         let Some(uv) = uv else { continue };
