@@ -73,6 +73,8 @@ struct Pending {
     /// The base's goal pose / the arm's target.
     pose: Option<Isometry3<f64>>,
     q: Option<[f64; 5]>,
+    /// The berry a servo goal asks for.
+    track: Option<i32>,
 }
 
 struct Rig {
@@ -86,6 +88,9 @@ struct Rig {
     base_blocked: bool,
     /// The base confirms cancels at once.
     base_confirms_cancels: bool,
+    /// The berries perception sees: track id, widest region (odom), and where the servo's
+    /// convergence ends for it (the region itself, or a neighbour it drifts onto).
+    berries: Vec<(i32, [f64; 3], [f64; 3])>,
     /// Perception publishes widest regions; the servo answers its goals.
     perceiving: bool,
     servo_answers: bool,
@@ -120,6 +125,7 @@ impl Rig {
             footprint_to_base_link,
             base_blocked: false,
             base_confirms_cancels: true,
+            berries: vec![(7, BERRY, BERRY)],
             perceiving: true,
             servo_answers: true,
             drives: 0,
@@ -170,6 +176,7 @@ impl Rig {
                         ends: now + 500 * MS,
                         pose: None,
                         q: None,
+                        track: None,
                     };
                     match action {
                         topics::NAVIGATE => {
@@ -193,7 +200,12 @@ impl Rig {
                                 ClientEvent::Accepted,
                             );
                         }
-                        _ => self.client::<Inspect>(action, goal, ClientEvent::Accepted),
+                        _ => {
+                            let g: interfaces::strawberry_interfaces::action::Inspect_Goal =
+                                interfaces::cdr::from_bytes(&m.cdr).unwrap();
+                            pending.track = g.track_ids.first().copied();
+                            self.client::<Inspect>(action, goal, ClientEvent::Accepted)
+                        }
                     }
                     self.pending.push(pending);
                 }
@@ -276,10 +288,16 @@ impl Rig {
                     );
                 }
                 _ => {
+                    let track = p.track.unwrap_or(7);
+                    let converged = self
+                        .berries
+                        .iter()
+                        .find(|b| b.0 == track)
+                        .map_or(BERRY, |b| b.2);
                     let berry = BerryInspection {
-                        track_id: 7,
+                        track_id: track,
                         outcome: BerryInspection::OUTCOME_SUCCEEDED,
-                        widest_region: self.berry_base_link(),
+                        widest_region: self.base_link(converged),
                         reading: SpectrometerReading {
                             accuracy: 0.91,
                             brix: 9.0,
@@ -300,9 +318,9 @@ impl Rig {
         }
     }
 
-    /// The berry in base_link, from where the base is.
-    fn berry_base_link(&self) -> PointStamped {
-        let p = (self.base * self.footprint_to_base_link).inverse() * Point3::from(BERRY);
+    /// A point of odom in base_link, from where the base is.
+    fn base_link(&self, point: [f64; 3]) -> PointStamped {
+        let p = (self.base * self.footprint_to_base_link).inverse() * Point3::from(point);
         PointStamped {
             header: Header {
                 stamp: node_runtime::clock::from_nanos(self.h.now_ns()),
@@ -373,13 +391,17 @@ impl Rig {
                     stamp: node_runtime::clock::from_nanos(now),
                     frame_id: "camera_color_optical_frame".into(),
                 },
-                regions: vec![WidestRegion {
-                    track_id: 7,
-                    class_id: 0,
-                    valid: true,
-                    point_base: self.berry_base_link(),
-                    ..Default::default()
-                }],
+                regions: self
+                    .berries
+                    .iter()
+                    .map(|(track, point, _)| WidestRegion {
+                        track_id: *track,
+                        class_id: 0,
+                        valid: true,
+                        point_base: self.base_link(*point),
+                        ..Default::default()
+                    })
+                    .collect(),
             };
             self.feed(topics::REGIONS, &regions);
         }
@@ -805,6 +827,35 @@ fn the_method_and_report_parameters_change_the_next_goal() {
         },
         |_| {},
         row_goal(),
+    );
+    // Two berries 4 cm apart; servoing the second drifts onto the first (it ends 1.5 cm
+    // from it). Within merge_gate that is the first berry again; under a tighter gate it is
+    // a second reading.
+    let neighbours = |r: &mut Rig| {
+        let second = [BERRY[0] + 0.04, BERRY[1], BERRY[2]];
+        let drifted = [BERRY[0] + 0.015, BERRY[1], BERRY[2]];
+        r.berries = vec![(7, BERRY, BERRY), (8, second, drifted)];
+    };
+    let all = InspectRow_Goal {
+        max_berries: 0,
+        ..row_goal()
+    };
+    let merged = run_row(params(), neighbours, all.clone());
+    let apart = run_row(
+        Params {
+            merge_gate: 0.01,
+            ..params()
+        },
+        neighbours,
+        all,
+    );
+    assert!(
+        apart.result.inspected > merged.result.inspected,
+        "merge_gate 0.01: {} read, at 0.025: {} ({:?} / {:?})",
+        apart.result.inspected,
+        merged.result.inspected,
+        apart.result.message,
+        merged.result.message
     );
     let unreported = run_row(params(), |_| {}, row_goal());
     assert!(unreported.result.report_path.is_empty());
