@@ -68,9 +68,33 @@ pub fn joint_state(positions: &[f64], velocities: &[f64], stamp: &Time) -> Joint
     }
 }
 
+/// The arm's five joint positions out of a joint state that may list them in any order, among
+/// other joints; `None` when one is missing.
+pub fn arm_positions(m: &JointState) -> Option<robot_description::ArmJoints> {
+    let mut q = [0.0; 5];
+    for (i, name) in ARM_JOINTS.iter().enumerate() {
+        let k = m.name.iter().position(|n| n == name)?;
+        q[i] = *m.position.get(k)?;
+    }
+    Some(q)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn arm_positions_are_found_by_name_in_any_order() {
+        let mut m = joint_state(&[1.0, 2.0, 3.0, 4.0, 5.0], &[0.0; 5], &Time::default());
+        m.name.reverse();
+        m.position.reverse();
+        m.name.push("gripper".into());
+        m.position.push(9.0);
+        assert_eq!(arm_positions(&m), Some([1.0, 2.0, 3.0, 4.0, 5.0]));
+        m.name.remove(0);
+        m.position.remove(0);
+        assert_eq!(arm_positions(&m), None);
+    }
 
     #[test]
     fn arm_transforms_chain_to_the_forward_kinematics() {

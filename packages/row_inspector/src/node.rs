@@ -130,16 +130,6 @@ fn ns(seconds: f64) -> i64 {
     (seconds.max(0.0) * 1e9) as i64
 }
 
-/// The arm's five joints out of a joint state that may list them in any order, among others.
-fn arm_joints(m: &JointState) -> Option<[f64; 5]> {
-    let mut q = [0.0; 5];
-    for (i, name) in ARM_JOINTS.iter().enumerate() {
-        let k = m.name.iter().position(|n| n == name)?;
-        q[i] = *m.position.get(k)?;
-    }
-    Some(q)
-}
-
 fn terminal<A: interfaces::RosAction>(event: &ClientEvent<A>) -> bool {
     matches!(
         event,
@@ -505,7 +495,7 @@ impl Component for RowInspectorNode {
                 self.check_ready(ctx);
             }
             Input::Joints(m) => {
-                if let Some(q) = arm_joints(&m) {
+                if let Some(q) = arm_controller::messages::arm_positions(&m) {
                     self.q = Some(q);
                     self.check_ready(ctx);
                 }

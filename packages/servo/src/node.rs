@@ -197,16 +197,6 @@ fn decode_for_view(
     }
 }
 
-/// The arm's five joints out of a joint state that may list them in any order, among others.
-fn arm_joints(m: &JointState) -> Option<ArmJoints> {
-    let mut q = [0.0; 5];
-    for (i, name) in ARM_JOINTS.iter().enumerate() {
-        let k = m.name.iter().position(|n| n == name)?;
-        q[i] = *m.position.get(k)?;
-    }
-    Some(q)
-}
-
 /// The answer a stop gives to the pending ask, by its kind.
 fn cancelled(wait: &Wait) -> Answer {
     match wait {
@@ -836,7 +826,7 @@ impl Component for ServoNode {
             Input::Regions(m) => self.on_regions(*m, ctx),
             Input::Detections => self.detections_at = Some(ctx.now_ns()),
             Input::Joints(m) => {
-                if let Some(q) = arm_joints(&m) {
+                if let Some(q) = arm_controller::messages::arm_positions(&m) {
                     self.q = Some(q);
                 }
             }
