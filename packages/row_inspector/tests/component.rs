@@ -61,6 +61,8 @@ fn params() -> Params {
         report_dir: String::new(),
         settle_time: 0.1,
         observe_timeout: 1.0,
+        // Three standoffs to plan from instead of eighteen: each is thousands of IK problems.
+        standoff_range: vec![1.2, 1.24],
         ..Params::default()
     }
 }

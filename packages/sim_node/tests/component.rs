@@ -29,6 +29,15 @@ fn params() -> Params {
     }
 }
 
+/// For the tests that do not look at the camera: a frame a second (rendering is most of a
+/// step's cost).
+fn few_frames() -> Params {
+    Params {
+        camera_rate_hz: 1.0,
+        ..params()
+    }
+}
+
 fn harness(params: Params) -> Harness<SimNode> {
     Harness::new(SimNode::new(params).unwrap().images_in_step(), START)
 }
@@ -87,12 +96,12 @@ fn a_run_repeats_to_the_byte() {
 
 #[test]
 fn a_live_rate_factor_changes_the_pace() {
-    let mut h = harness(params());
+    let mut h = harness(few_frames());
     h.advance_to(START + 500 * MS);
     let before = last_clock(&h.take_outputs());
     let faster = Params {
         rate_factor: 3.0,
-        ..params()
+        ..few_frames()
     };
     h.set_params(&faster).unwrap();
     h.advance_to(START + 1_000 * MS);
@@ -161,7 +170,7 @@ fn follow(
 
 #[test]
 fn a_trajectory_goal_is_followed_and_live_constraints_apply_to_the_next() {
-    let mut h = harness(params());
+    let mut h = harness(few_frames());
     h.advance_to(START + 100 * MS);
     let (kind, result) = follow(&mut h, [1; 16], goal_to(target(), 1));
     assert_eq!(kind, "succeeded", "{result:?}");
@@ -172,7 +181,7 @@ fn a_trajectory_goal_is_followed_and_live_constraints_apply_to_the_next() {
     // A path tolerance no real arm holds: the next goal aborts on it.
     let strict = Params {
         path_tolerance: 1e-5,
-        ..params()
+        ..few_frames()
     };
     h.set_params(&strict).unwrap();
     let (kind, result) = follow(&mut h, [2; 16], goal_to(HOME, 1));
@@ -182,19 +191,19 @@ fn a_trajectory_goal_is_followed_and_live_constraints_apply_to_the_next() {
         FollowJointTrajectory_Result::PATH_TOLERANCE_VIOLATED,
         "{result:?}"
     );
-    h.set_params(&params()).unwrap();
+    h.set_params(&few_frames()).unwrap();
     let (kind, _) = follow(&mut h, [3; 16], goal_to(HOME, 1));
     assert_eq!(kind, "succeeded");
 }
 
 #[test]
 fn a_live_command_timeout_stops_a_silent_command_stream() {
-    let mut h = harness(params());
+    let mut h = harness(few_frames());
     h.advance_to(START + 100 * MS);
     // A slow streamed command, then silence: with a 0.2 s timeout the arm stops well short.
     let short = Params {
         command_timeout: 0.2,
-        ..params()
+        ..few_frames()
     };
     h.set_params(&short).unwrap();
     let command = goal_to(target(), 3).trajectory;
@@ -212,7 +221,7 @@ fn a_live_command_timeout_stops_a_silent_command_stream() {
     // Without the timeout the same stream runs to its end.
     let never = Params {
         command_timeout: 0.0,
-        ..params()
+        ..few_frames()
     };
     h.set_params(&never).unwrap();
     let now = h.now_ns();
@@ -224,7 +233,7 @@ fn a_live_command_timeout_stops_a_silent_command_stream() {
 
 #[test]
 fn the_services_regenerate_and_reset_the_world_and_answer() {
-    let mut h = harness(params());
+    let mut h = harness(few_frames());
     h.advance_to(START + 500 * MS);
     let before = h.component().sim().world.berries.len();
     let request = RegenerateWorld_Request {
