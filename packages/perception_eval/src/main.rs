@@ -106,6 +106,22 @@ enum Command {
         #[arg(long)]
         python: Option<PathBuf>,
     },
+    /// False detections on berry-free views (foliage, gutter, background, ground) near the
+    /// berries (camera 22-30 cm away, inside the RGB-D models' 30 cm depth clip) and beyond it
+    /// (35-60 cm), per image, with 95 % bootstrap intervals.
+    FalseDetections {
+        #[command(flatten)]
+        models: Models,
+        /// Berry-free views of each distance group.
+        #[arg(long, default_value_t = 100)]
+        views: u32,
+        #[arg(long, default_value_t = TEST_SEED)]
+        seed: u64,
+        /// Confidence a detection needs to count (the detector node's default; the thesis's
+        /// tables use 0.8).
+        #[arg(long, default_value_t = 0.5)]
+        confidence: f32,
+    },
 }
 
 /// The test worlds' seed (see [`Scenes::seed`]).
@@ -804,6 +820,139 @@ fn bench(
     Ok(())
 }
 
+/// `views` berry-free views (no berry pixel in the frame) with the camera `rho` from random
+/// points of the plants' stretch of the row.
+fn berry_free_views(
+    seed: u64,
+    views: u32,
+    rho: std::ops::Range<f64>,
+) -> anyhow::Result<Vec<Scene>> {
+    let params = WorldParams::default();
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut out = Vec::new();
+    let mut world = 0u64;
+    let mut sim = Sim::new(seed, &params)?;
+    let mut tries = 0u32;
+    while out.len() < views as usize {
+        // A fresh world every ten views: backgrounds from many worlds.
+        if tries.is_multiple_of(10) {
+            let world_seed = seed.wrapping_mul(1_000_003).wrapping_add(world);
+            world += 1;
+            sim = Sim::new(world_seed, &params)?;
+        }
+        tries += 1;
+        anyhow::ensure!(
+            tries < views * 50,
+            "fewer than {views} berry-free views in {tries} tries"
+        );
+        let n = sim.world.berries.len();
+        let near = sim.world.berries[rng.random_range(0..n)].widest_centre();
+        // Aim off the fruit: beside, above or below a berry, into leaves, gutter and beyond.
+        let aim = [
+            near[0] + rng.random_range(-0.3..0.3),
+            near[1] + rng.random_range(-0.05..0.05),
+            near[2] + rng.random_range(-0.35..0.25),
+        ];
+        let Some(q) = sim.facing(aim, rng.random_range(rho.clone())) else {
+            continue;
+        };
+        sim.set_arm_positions(&q);
+        let frame = sim.render()?;
+        if !sim::export::berry_pixels(&sim, &frame).is_empty() {
+            continue;
+        }
+        let rgb = RgbImage::from_raw(frame.width as u32, frame.height as u32, frame.rgb)
+            .context("frame size")?;
+        let depth_m = frame
+            .depth
+            .iter()
+            .map(|&d| {
+                if d.is_finite() && d > 0.0 && d < 65.0 {
+                    (d * 1000.0).round() / 1000.0
+                } else {
+                    f32::NAN
+                }
+            })
+            .collect();
+        out.push(Scene {
+            rgb,
+            depth_m,
+            truths: Vec::new(),
+        });
+    }
+    Ok(out)
+}
+
+/// False detections per image of each model on berry-free views, near and beyond the clip.
+fn false_detections(models: &Models, views: u32, seed: u64, confidence: f32) -> anyhow::Result<()> {
+    let groups = [
+        ("near (22-30 cm)", 0.22..0.30),
+        ("beyond the clip (35-60 cm)", 0.35..0.60),
+    ];
+    let mut named: Vec<(&str, &PathBuf)> = vec![
+        ("RGB e10", &models.rgb_model),
+        ("RGB-D e10", &models.rgbd_model),
+    ];
+    if let Some(d) = &models.deployed_model {
+        named.push(("deployed RGB-D", d));
+    }
+    let mut summary = serde_json::Map::new();
+    println!(
+        "False detections per berry-free image (confidence >= {confidence}), seed {seed}, {views} views a group; 95 % bootstrap intervals"
+    );
+    println!(
+        "| model | view | per image | images with any | by class (ripe / unripe / affected) |"
+    );
+    println!("| --- | --- | --- | --- | --- |");
+    for (g, (group, rho)) in groups.iter().enumerate() {
+        let scenes = berry_free_views(seed.wrapping_add(g as u64 * 7919), views, rho.clone())?;
+        for (name, path) in &named {
+            let detected = detect_all(name, path, &scenes)?;
+            let mut per_image = vec![0.0f64; scenes.len()];
+            let mut by_class = [0usize; 3];
+            for p in detected
+                .predictions
+                .iter()
+                .filter(|p| p.score >= confidence)
+            {
+                per_image[p.image] += 1.0;
+                if let Some(c) = by_class.get_mut(p.class) {
+                    *c += 1;
+                }
+            }
+            let n = per_image.len().max(1) as f64;
+            let mean = per_image.iter().sum::<f64>() / n;
+            let means: Vec<f64> = resamples(per_image.len(), seed ^ 0xfa15e)
+                .iter()
+                .map(|pick| {
+                    pick.iter().map(|&i| per_image[i]).sum::<f64>() / pick.len().max(1) as f64
+                })
+                .collect();
+            let any = per_image.iter().filter(|&&c| c > 0.0).count();
+            println!(
+                "| {name} | {group} | {mean:.3} {} | {any} / {} | {} / {} / {} |",
+                ci(interval(means.clone())),
+                per_image.len(),
+                by_class[0],
+                by_class[1],
+                by_class[2]
+            );
+            summary.insert(
+                format!("{name} / {group}"),
+                serde_json::json!({
+                    "per_image": mean,
+                    "ci95": interval(means),
+                    "images_with_any": any,
+                    "images": per_image.len(),
+                    "by_class": by_class,
+                }),
+            );
+        }
+    }
+    println!("{}", serde_json::to_string(&summary)?);
+    Ok(())
+}
+
 fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         Command::Tables {
@@ -817,5 +966,11 @@ fn main() -> anyhow::Result<()> {
             seed,
             python,
         } => bench(&models, frames, seed, python.as_deref()),
+        Command::FalseDetections {
+            models,
+            views,
+            seed,
+            confidence,
+        } => false_detections(&models, views, seed, confidence),
     }
 }
