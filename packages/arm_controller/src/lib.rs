@@ -121,6 +121,40 @@ impl GoalReplies for ContextReplies<'_, '_> {
     }
 }
 
+/// A point-to-point move of the arm from `from` to `to`, the slowest joint at `speed_fraction`
+/// of its URDF velocity limit: the FollowJointTrajectory goal and its duration (s). The servo's
+/// and the row inspector's arm moves.
+pub fn move_goal(
+    description: &RobotDescription,
+    from: &robot_description::ArmJoints,
+    to: &robot_description::ArmJoints,
+    speed_fraction: f64,
+) -> (FollowJointTrajectory_Goal, f64) {
+    let limits = description.arm_velocity_limits();
+    let duration = trajectory::move_duration(from, to, &limits, speed_fraction);
+    let goal = trajectory::point_to_point_goal(&robot_description::ARM_JOINTS, to, duration);
+    (goal, duration)
+}
+
+/// What an event of a move's goal says of the move: arrived (`Some(Ok)`), failed with why
+/// (`Some(Err)`), or still going (`None`: accepted, feedback, a cancel's answer).
+pub fn move_outcome(
+    event: node_runtime::component::ClientEvent<FollowJointTrajectory>,
+) -> Option<Result<(), String>> {
+    use interfaces::action_msgs::msg::GoalStatus;
+    use node_runtime::component::ClientEvent;
+    match event {
+        ClientEvent::Done { status, .. } if status == GoalStatus::STATUS_SUCCEEDED => Some(Ok(())),
+        ClientEvent::Done { status, result } => Some(Err(format!(
+            "arm trajectory ended with status {status}: {}",
+            result.error_string
+        ))),
+        ClientEvent::Rejected => Some(Err("the arm controller refused the move".into())),
+        ClientEvent::TimedOut => Some(Err("no answer from the arm controller".into())),
+        _ => None,
+    }
+}
+
 /// Answers that cannot be sent are logged by the server and the goal's client times out:
 /// the controller goes on either way (only accept and reject stop a goal from starting).
 impl GoalReplies for ActionServer<FollowJointTrajectory> {

@@ -157,7 +157,7 @@ fn pose_stamped(at: &Pose2, stamp: &interfaces::builtin_interfaces::msg::Time) -
 }
 
 fn duration(seconds: f64) -> interfaces::builtin_interfaces::msg::Duration {
-    let t = from_nanos((seconds.max(0.0) * 1e9) as i64);
+    let t = from_nanos(node_runtime::clock::seconds_to_nanos(seconds));
     interfaces::builtin_interfaces::msg::Duration {
         sec: t.sec,
         nanosec: t.nanosec,

@@ -64,6 +64,11 @@ pub fn to_nanos(t: &Time) -> i64 {
     t.sec as i64 * 1_000_000_000 + t.nanosec as i64
 }
 
+/// A wait or a timeout of `seconds` as clock nanoseconds (a negative one as none).
+pub fn seconds_to_nanos(seconds: f64) -> i64 {
+    (seconds.max(0.0) * 1e9) as i64
+}
+
 pub fn from_nanos(nanos: i64) -> Time {
     Time {
         sec: nanos.div_euclid(1_000_000_000) as i32,

@@ -22,9 +22,10 @@ use interfaces::strawberry_interfaces::msg::{BerryMap as BerryMapMsg, WidestRegi
 use interfaces::visualization_msgs::msg::MarkerArray;
 use kinematics::Kinematics;
 use mobile_base::Pose2;
+use node_runtime::clock::seconds_to_nanos;
 use node_runtime::component::{ActionClientPort, ActionPort, ClientEvent, ClientUpdate};
 use node_runtime::{ActionEvent, Component, Context, GoalId, NodeParams, Output, Ports, QosClass};
-use robot_description::ARM_JOINTS;
+
 use row_inspection::InspectFailure;
 
 use crate::messages;
@@ -36,7 +37,7 @@ pub mod topics {
     pub const INSPECT_ROW: &str = "/inspect_row";
     pub const NAVIGATE: &str = "/navigate_to_pose";
     pub const INSPECT: &str = "/inspect";
-    pub const ARM: &str = "/arm_controller/follow_joint_trajectory";
+    pub const ARM: &str = arm_controller::ACTION_NAME;
     pub const ODOM: &str = "/odom";
     pub const JOINTS: &str = "/joint_states";
     pub const REGIONS: &str = "/strawberry/widest_regions";
@@ -124,10 +125,6 @@ pub struct RowInspectorNode {
     pose: Option<Pose2>,
     q: Option<[f64; 5]>,
     image_latest: Option<Image>,
-}
-
-fn ns(seconds: f64) -> i64 {
-    (seconds.max(0.0) * 1e9) as i64
 }
 
 fn terminal<A: interfaces::RosAction>(event: &ClientEvent<A>) -> bool {
@@ -272,7 +269,7 @@ impl RowInspectorNode {
                 if shutdown {
                     then
                 } else {
-                    let until = now + ns(UNWIND_S);
+                    let until = now + seconds_to_nanos(UNWIND_S);
                     self.wait = Some(Wait::Unwinding { goal, until, then });
                     return;
                 }
@@ -283,7 +280,7 @@ impl RowInspectorNode {
                 if shutdown {
                     then
                 } else {
-                    let until = now + ns(UNWIND_S);
+                    let until = now + seconds_to_nanos(UNWIND_S);
                     self.wait = Some(Wait::Unwinding { goal, until, then });
                     return;
                 }
@@ -354,7 +351,7 @@ impl RowInspectorNode {
             Ask::Ready => match self.pose {
                 Some(pose) if self.q.is_some() => Flow::Answer(Answer::Ready(Some(pose))),
                 _ => Flow::Wait(Wait::Ready {
-                    until: now + ns(READY_S),
+                    until: now + seconds_to_nanos(READY_S),
                 }),
             },
             Ask::Drive(pose) => {
@@ -370,7 +367,7 @@ impl RowInspectorNode {
                 };
                 Flow::Wait(Wait::Driving {
                     goal: ctx.send_goal(self.navigate, goal),
-                    until: now + ns(self.params.navigate_timeout),
+                    until: now + seconds_to_nanos(self.params.navigate_timeout),
                 })
             }
             Ask::MoveArm(q) => {
@@ -378,27 +375,29 @@ impl RowInspectorNode {
                     let why = "no /joint_states from the arm".to_string();
                     return Flow::Answer(Answer::Moved(Err(why)));
                 };
-                let limits = self.kinematics.description().arm_velocity_limits();
-                let duration =
-                    trajectory::move_duration(&q0, &q, &limits, self.params.speed_fraction);
-                let goal = trajectory::point_to_point_goal(&ARM_JOINTS, &q, duration);
+                let (goal, duration) = arm_controller::move_goal(
+                    self.kinematics.description(),
+                    &q0,
+                    &q,
+                    self.params.speed_fraction,
+                );
                 Flow::Wait(Wait::Moving {
                     goal: ctx.send_goal(self.arm, goal),
-                    until: now + ns(duration + MOVE_SLACK_S),
+                    until: now + seconds_to_nanos(duration + MOVE_SLACK_S),
                 })
             }
             Ask::Regions => {
-                let after = now + ns(self.params.settle_time);
+                let after = now + seconds_to_nanos(self.params.settle_time);
                 let timeout = self.params.observe_timeout;
                 Flow::Wait(Wait::Regions {
                     after,
-                    until: after + ns(timeout),
+                    until: after + seconds_to_nanos(timeout),
                     timeout,
                 })
             }
             Ask::Inspect(goal) => Flow::Wait(Wait::Inspecting {
                 goal: ctx.send_goal(self.inspect, goal),
-                until: now + ns(self.params.inspect_timeout),
+                until: now + seconds_to_nanos(self.params.inspect_timeout),
             }),
         }
     }
@@ -414,7 +413,7 @@ impl RowInspectorNode {
             Wait::Driving { goal, until } if now >= until => {
                 ctx.cancel_goal(self.navigate, goal);
                 let then = Answer::Driven(Err("navigation timed out".into()));
-                let until = now + ns(UNWIND_S);
+                let until = now + seconds_to_nanos(UNWIND_S);
                 self.wait = Some(Wait::Unwinding { goal, until, then });
                 return;
             }
@@ -430,7 +429,7 @@ impl RowInspectorNode {
                 let then = Answer::Inspected(Err(InspectFailure::Failed(
                     "the servo did not answer in time".into(),
                 )));
-                let until = now + ns(UNWIND_S);
+                let until = now + seconds_to_nanos(UNWIND_S);
                 self.wait = Some(Wait::Unwinding { goal, until, then });
                 return;
             }
@@ -443,13 +442,13 @@ impl RowInspectorNode {
         self.resume(Some(answer), ctx);
     }
 
-    /// A client goal's news: the answer it gives the pending wait, if it is that wait's goal
-    /// (`answer` says what the news means for a running drive, move or servo goal).
+    /// A client goal's news: `answer` (what it means for a running drive, move or servo goal)
+    /// answers the pending wait when it is that wait's goal; an end answers an unwinding one.
     fn client_news(
         &mut self,
         goal: GoalId,
         ended: bool,
-        answer: impl FnOnce() -> Option<Answer>,
+        answer: Option<Answer>,
         ctx: &mut Context<'_>,
     ) {
         let answer = match &self.wait {
@@ -463,13 +462,7 @@ impl RowInspectorNode {
                 Wait::Driving { goal: g, .. }
                 | Wait::Moving { goal: g, .. }
                 | Wait::Inspecting { goal: g, .. },
-            ) if *g == goal => {
-                let a = answer();
-                if a.is_some() {
-                    self.wait = None;
-                }
-                a
-            }
+            ) if *g == goal => answer.inspect(|_| self.wait = None),
             _ => None,
         };
         if let Some(a) = answer {
@@ -524,79 +517,40 @@ impl Component for RowInspectorNode {
             },
             Input::Navigate(u) => {
                 let ended = terminal(&u.event);
-                self.client_news(
-                    u.goal,
-                    ended,
-                    || {
-                        Some(Answer::Driven(match u.event {
-                            ClientEvent::Done { status, .. }
-                                if status == GoalStatus::STATUS_SUCCEEDED =>
-                            {
-                                Ok(())
-                            }
-                            ClientEvent::Done { result, .. } => Err(format!(
-                                "{} (error {})",
-                                result.error_msg, result.error_code
-                            )),
-                            ClientEvent::Rejected => {
-                                Err("navigate_to_pose refused the goal".into())
-                            }
-                            ClientEvent::TimedOut => {
-                                Err("navigate_to_pose: no answer from the base driver".into())
-                            }
-                            _ => return None,
-                        }))
-                    },
-                    ctx,
-                );
+                let answer = match u.event {
+                    ClientEvent::Done { status, .. } if status == GoalStatus::STATUS_SUCCEEDED => {
+                        Some(Ok(()))
+                    }
+                    ClientEvent::Done { result, .. } => Some(Err(format!(
+                        "{} (error {})",
+                        result.error_msg, result.error_code
+                    ))),
+                    ClientEvent::Rejected => Some(Err("navigate_to_pose refused the goal".into())),
+                    ClientEvent::TimedOut => Some(Err(
+                        "navigate_to_pose: no answer from the base driver".into(),
+                    )),
+                    _ => None,
+                };
+                self.client_news(u.goal, ended, answer.map(Answer::Driven), ctx);
             }
             Input::Inspect(u) => {
                 let ended = terminal(&u.event);
-                self.client_news(
-                    u.goal,
-                    ended,
-                    || {
-                        Some(Answer::Inspected(match u.event {
-                            ClientEvent::Done { result, .. } => Ok(result),
-                            ClientEvent::Rejected => {
-                                Err(InspectFailure::Failed("/inspect refused the goal".into()))
-                            }
-                            ClientEvent::TimedOut => Err(InspectFailure::Failed(
-                                "/inspect: no answer from the servo".into(),
-                            )),
-                            _ => return None,
-                        }))
-                    },
-                    ctx,
-                );
+                let answer = match u.event {
+                    ClientEvent::Done { result, .. } => Some(Ok(result)),
+                    ClientEvent::Rejected => Some(Err(InspectFailure::Failed(
+                        "/inspect refused the goal".into(),
+                    ))),
+                    ClientEvent::TimedOut => Some(Err(InspectFailure::Failed(
+                        "/inspect: no answer from the servo".into(),
+                    ))),
+                    _ => None,
+                };
+                self.client_news(u.goal, ended, answer.map(Answer::Inspected), ctx);
             }
             Input::Arm(u) => {
                 let ended = terminal(&u.event);
-                self.client_news(
-                    u.goal,
-                    ended,
-                    || {
-                        Some(Answer::Moved(match u.event {
-                            ClientEvent::Done { status, .. }
-                                if status == GoalStatus::STATUS_SUCCEEDED =>
-                            {
-                                Ok(())
-                            }
-                            ClientEvent::Done { status, result } => Err(format!(
-                                "the arm's move ended with status {status}: {}",
-                                result.error_string
-                            )),
-                            ClientEvent::Rejected => {
-                                Err("the arm controller refused the move".into())
-                            }
-                            ClientEvent::TimedOut => {
-                                Err("no answer from the arm controller".into())
-                            }
-                            _ => return None,
-                        }))
-                    },
-                    ctx,
-                );
+                let answer = arm_controller::move_outcome(u.event).map(Answer::Moved);
+                self.client_news(u.goal, ended, answer, ctx);
             }
         }
     }

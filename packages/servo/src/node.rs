@@ -21,9 +21,10 @@ use interfaces::strawberry_interfaces::msg::{
 };
 use kinematics::Kinematics;
 use nalgebra::Vector3;
+use node_runtime::clock::seconds_to_nanos;
 use node_runtime::component::{ActionClientPort, ActionPort, ClientEvent, ClientUpdate};
 use node_runtime::{ActionEvent, Component, Context, GoalId, NodeParams, Ports, QosClass};
-use robot_description::{ARM_JOINTS, ArmJoints};
+use robot_description::ArmJoints;
 use servoing::{OnnxAccuracyModel, ServoError, View};
 
 use crate::params::Params;
@@ -32,7 +33,7 @@ use crate::worker::{self, Answer, Ask, Job, Target, Worker};
 /// The topics and actions, as the thesis's robot and the sim name them.
 pub mod topics {
     pub const INSPECT: &str = "/inspect";
-    pub const ARM: &str = "/arm_controller/follow_joint_trajectory";
+    pub const ARM: &str = arm_controller::ACTION_NAME;
     pub const REGIONS: &str = "/strawberry/widest_regions";
     pub const DETECTIONS: &str = "/strawberry/detections";
     pub const JOINTS: &str = "/joint_states";
@@ -145,10 +146,6 @@ pub struct ServoNode {
     depth_recent: VecDeque<Image>,
     info_latest: Option<CameraInfo>,
     reading_latest: Option<(i64, SpectrometerReading)>,
-}
-
-fn wait_ns(seconds: f64) -> i64 {
-    (seconds.max(0.0) * 1e9) as i64
 }
 
 /// The valid berries of a widest-region set in base_link.
@@ -422,7 +419,7 @@ impl ServoNode {
                 if why == Stop::Shutdown {
                     self.resume(Some(Answer::Moved(Err(ServoError::Cancelled))), ctx);
                 } else {
-                    let until = ctx.now_ns() + wait_ns(HOLD_WAIT_S);
+                    let until = ctx.now_ns() + seconds_to_nanos(HOLD_WAIT_S);
                     self.wait = Some(Wait::Holding { goal, until });
                 }
             }
@@ -458,20 +455,10 @@ impl ServoNode {
                 }
                 Flow::Finished(result) => {
                     self.finish(*result, ctx);
-                    if self.queued.is_none() || self.shutting_down {
-                        return;
+                    if !self.shutting_down {
+                        self.start_queued(ctx);
                     }
-                    let Some((id, goal)) = self.queued.take() else {
-                        return;
-                    };
-                    self.running = Some(Running { id, stop: None });
-                    let job = Job {
-                        goal,
-                        params: self.params.clone(),
-                    };
-                    if !self.worker.start(job) {
-                        return self.worker_lost(ctx);
-                    }
+                    return;
                 }
             }
         }
@@ -513,7 +500,7 @@ impl ServoNode {
                 Flow::Wait(Wait::Observing {
                     with_view,
                     after: now,
-                    until: now + wait_ns(timeout),
+                    until: now + seconds_to_nanos(timeout),
                     timeout,
                     seen: 0,
                     last_reason: String::new(),
@@ -523,16 +510,16 @@ impl ServoNode {
                 let timeout = self.params.observe_timeout;
                 Flow::Wait(Wait::Viewing {
                     after: now,
-                    until: now + wait_ns(timeout),
+                    until: now + seconds_to_nanos(timeout),
                     timeout,
                 })
             }
             Ask::Reading => {
                 let timeout = self.params.observe_timeout;
-                let after = now + wait_ns(self.params.settle_time);
+                let after = now + seconds_to_nanos(self.params.settle_time);
                 Flow::Wait(Wait::Reading {
                     after,
-                    until: after + wait_ns(timeout),
+                    until: after + seconds_to_nanos(timeout),
                     timeout,
                 })
             }
@@ -544,13 +531,12 @@ impl ServoNode {
             let why = "no /joint_states from the arm".to_string();
             return Flow::Answer(Answer::Moved(Err(ServoError::Robot(why))));
         };
-        let limits = self.kin.description().arm_velocity_limits();
-        let duration = trajectory::move_duration(&q0, &q, &limits, self.params.speed_fraction);
-        let goal = trajectory::point_to_point_goal(&ARM_JOINTS, &q, duration);
+        let (goal, duration) =
+            arm_controller::move_goal(self.kin.description(), &q0, &q, self.params.speed_fraction);
         let limit_s = duration + self.params.move_timeout;
         Flow::Wait(Wait::Moving {
             goal: ctx.send_goal(self.arm, goal),
-            deadline: ctx.now_ns() + wait_ns(limit_s),
+            deadline: ctx.now_ns() + seconds_to_nanos(limit_s),
             limit_s,
         })
     }
@@ -633,26 +619,17 @@ impl ServoNode {
             return self.advance(ctx);
         }
         let answer = match (&self.wait, update.event) {
-            (Some(Wait::Moving { goal, .. }), event) if *goal == update.goal => match event {
-                ClientEvent::Done { status, .. } if status == GoalStatus::STATUS_SUCCEEDED => {
-                    let until = ctx.now_ns() + wait_ns(self.params.settle_time);
-                    self.wait = Some(Wait::Settling { until });
-                    return self.advance(ctx);
+            (Some(Wait::Moving { goal, .. }), event) if *goal == update.goal => {
+                match arm_controller::move_outcome(event) {
+                    Some(Ok(())) => {
+                        let until = ctx.now_ns() + seconds_to_nanos(self.params.settle_time);
+                        self.wait = Some(Wait::Settling { until });
+                        return self.advance(ctx);
+                    }
+                    Some(Err(why)) => Answer::Moved(Err(ServoError::Robot(why))),
+                    None => return,
                 }
-                ClientEvent::Done { status, result } => {
-                    Answer::Moved(Err(ServoError::Robot(format!(
-                        "arm trajectory ended with status {status}: {}",
-                        result.error_string
-                    ))))
-                }
-                ClientEvent::Rejected => Answer::Moved(Err(ServoError::Robot(
-                    "the arm controller refused the move".into(),
-                ))),
-                ClientEvent::TimedOut => Answer::Moved(Err(ServoError::Robot(
-                    "no answer from the arm controller".into(),
-                ))),
-                _ => return,
-            },
+            }
             (Some(Wait::Holding { goal, .. }), event) if *goal == update.goal => match event {
                 ClientEvent::Done { .. } | ClientEvent::Rejected | ClientEvent::TimedOut => {
                     Answer::Moved(Err(ServoError::Cancelled))
