@@ -10,12 +10,11 @@ use interfaces::action_msgs::msg::GoalStatus;
 use interfaces::control_msgs::action::{
     FollowJointTrajectory, FollowJointTrajectory_Goal, FollowJointTrajectory_Result,
 };
-use interfaces::geometry_msgs::msg::{Point, PointStamped};
 use interfaces::sensor_msgs::msg::{CameraInfo, Image, JointState};
 use interfaces::std_msgs::msg::Header;
 use interfaces::strawberry_interfaces::action::{Inspect, Inspect_Goal, Inspect_Result};
 use interfaces::strawberry_interfaces::msg::{
-    BerryInspection, SpectrometerReading, WidestRegion, WidestRegionArray,
+    BerryInspection, SpectrometerReading, WidestRegionArray,
 };
 use node_runtime::component::{ClientEvent, ClientUpdate, sent_goal_id};
 use node_runtime::harness::{Harness, TopicMessage};
@@ -270,23 +269,7 @@ impl Rig {
             regions: self
                 .berries
                 .iter()
-                .map(|(track, p)| WidestRegion {
-                    track_id: *track,
-                    class_id: 0,
-                    valid: true,
-                    point_base: PointStamped {
-                        header: Header {
-                            stamp: stamp.clone(),
-                            frame_id: "base_link".into(),
-                        },
-                        point: Point {
-                            x: p[0],
-                            y: p[1],
-                            z: p[2],
-                        },
-                    },
-                    ..Default::default()
-                })
+                .map(|(track, p)| common::widest_region(*track, *p, &stamp))
                 .collect(),
         }
     }

@@ -15,7 +15,6 @@ use std::time::{Duration, Instant};
 use arm_controller::{Tolerances, TrajectoryServer};
 use arm_driver::{ArmBackend, EmulatedArm};
 use interfaces::action_msgs::msg::GoalStatus;
-use interfaces::geometry_msgs::msg::{Point, PointStamped};
 use interfaces::sensor_msgs::msg::{CameraInfo, Image, JointState};
 use interfaces::std_msgs::msg::Header;
 use interfaces::strawberry_interfaces::action::{Inspect, Inspect_Goal, Inspect_Result};
@@ -202,26 +201,13 @@ impl World {
                 .berries
                 .iter()
                 .map(|(track, p)| WidestRegion {
-                    track_id: *track,
-                    class_id: 0,
                     valid: !depth_lost,
                     invalid_reason: if depth_lost {
                         "depth: no depth frame within 500 ms of the detections' stamp".into()
                     } else {
                         String::new()
                     },
-                    point_base: PointStamped {
-                        header: Header {
-                            stamp: stamp.clone(),
-                            frame_id: "base_link".into(),
-                        },
-                        point: Point {
-                            x: p[0],
-                            y: p[1],
-                            z: p[2],
-                        },
-                    },
-                    ..Default::default()
+                    ..common::widest_region(*track, *p, &stamp)
                 })
                 .collect();
             let _ = self.regions.publish(WidestRegionArray {

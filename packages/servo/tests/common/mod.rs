@@ -1,8 +1,31 @@
-//! What both servo test binaries play: the camera's view of one berry.
+//! What both servo test binaries play: the camera's view of one berry, and its widest region.
 
 use interfaces::builtin_interfaces::msg::Time;
+use interfaces::geometry_msgs::msg::{Point, PointStamped};
 use interfaces::sensor_msgs::msg::{CameraInfo, Image};
 use interfaces::std_msgs::msg::Header;
+use interfaces::strawberry_interfaces::msg::WidestRegion;
+
+/// A valid ripe berry's widest region at `p` (base_link), as widest_region publishes it.
+pub fn widest_region(track_id: i32, p: [f64; 3], stamp: &Time) -> WidestRegion {
+    WidestRegion {
+        track_id,
+        class_id: 0,
+        valid: true,
+        point_base: PointStamped {
+            header: Header {
+                stamp: stamp.clone(),
+                frame_id: "base_link".into(),
+            },
+            point: Point {
+                x: p[0],
+                y: p[1],
+                z: p[2],
+            },
+        },
+        ..Default::default()
+    }
+}
 
 /// A small colour image (the model's 96 px view fits in it): a red disc (the berry) on green,
 /// its centre `shift_px` right of (160, 150); and its camera_info.
