@@ -144,6 +144,20 @@ struct Scene {
     truths: Vec<GtBerry>,
 }
 
+/// Depth as the camera driver sends it: whole millimetres, 0 (here NaN) = none.
+fn as_sent(depth: &[f32]) -> Vec<f32> {
+    depth
+        .iter()
+        .map(|&d| {
+            if d.is_finite() && d > 0.0 && d < 65.0 {
+                (d * 1000.0).round() / 1000.0
+            } else {
+                f32::NAN
+            }
+        })
+        .collect()
+}
+
 fn render_scenes(s: &Scenes) -> anyhow::Result<Vec<Scene>> {
     let params = WorldParams {
         plants_per_row: s.plants_per_row,
@@ -191,18 +205,7 @@ fn render_scenes(s: &Scenes) -> anyhow::Result<Vec<Scene>> {
             .collect();
         let rgb = RgbImage::from_raw(frame.width as u32, frame.height as u32, frame.rgb)
             .context("frame size")?;
-        // Depth as the camera driver sends it: whole millimetres, 0 (here NaN) = none.
-        let depth_m = frame
-            .depth
-            .iter()
-            .map(|&d| {
-                if d.is_finite() && d > 0.0 && d < 65.0 {
-                    (d * 1000.0).round() / 1000.0
-                } else {
-                    f32::NAN
-                }
-            })
-            .collect();
+        let depth_m = as_sent(&frame.depth);
         scenes.push(Scene {
             rgb,
             depth_m,
@@ -863,17 +866,7 @@ fn berry_free_views(
         }
         let rgb = RgbImage::from_raw(frame.width as u32, frame.height as u32, frame.rgb)
             .context("frame size")?;
-        let depth_m = frame
-            .depth
-            .iter()
-            .map(|&d| {
-                if d.is_finite() && d > 0.0 && d < 65.0 {
-                    (d * 1000.0).round() / 1000.0
-                } else {
-                    f32::NAN
-                }
-            })
-            .collect();
+        let depth_m = as_sent(&frame.depth);
         out.push(Scene {
             rgb,
             depth_m,
