@@ -1,9 +1,9 @@
 //! Rendering speed: RGB + depth + segmentation at 640x480 of the default world, frames/s, with
 //! where each frame's time goes, and physics speed.
-//! `cargo run --release -p sim --example bench_render -- [FRAMES]`
+//! `cargo run --release -p sim --example bench_render -- [FRAMES] [APPEARANCE]` (APPEARANCE:
+//! fixed, the default, randomised or shifted; `sim::look`)
 use std::time::{Duration, Instant};
 
-use mujoco_rs::prelude::*;
 use sim::render::{RenderTimes, Renderer};
 use sim::world::{ModelExtras, World, WorldParams};
 
@@ -11,11 +11,20 @@ fn main() {
     let frames: usize = std::env::args()
         .nth(1)
         .map_or(200, |s| s.parse().expect("FRAMES"));
-    let world = World::generate(11, &WorldParams::default()).expect("world");
+    let appearance = std::env::args()
+        .nth(2)
+        .map_or(Ok(sim::look::Appearance::Fixed), |s| s.parse())
+        .expect("APPEARANCE");
+    let params = WorldParams {
+        appearance,
+        ..Default::default()
+    };
+    let world = World::generate(11, &params).expect("world");
     let camera = r#"    <camera name="view" pos="0 -0.42 1.28" xyaxes="1 0 0 0 0.05 1" fovy="42"/>
 "#;
-    let model =
-        MjModel::from_xml_string(&world.to_mjcf(&ModelExtras::worldbody(camera))).expect("model");
+    let model = world
+        .compile(&ModelExtras::worldbody(camera))
+        .expect("model");
     let mut data = model.make_data();
     data.forward();
     let mut renderer = Renderer::new(&model, 640, 480).expect("renderer");

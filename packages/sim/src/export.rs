@@ -210,12 +210,24 @@ pub fn export(config: &ExportConfig, progress: &dyn Fn(u64)) -> Result<(u64, u64
                 continue;
             };
             sim.set_arm_positions(&q);
-            let frame = sim.render()?;
+            let mut frame = sim.render()?;
             let found = instances(&sim, &frame)?;
             let name = format!("w{w:05}_v{view:02}");
             let dir = out.join(split.name());
             let (width, height) = (frame.width as u32, frame.height as u32);
-            let rgb = RgbImage::from_raw(width, height, frame.rgb.clone()).expect("frame size");
+            let mut rgb = RgbImage::from_raw(width, height, frame.rgb.clone()).expect("frame size");
+            // A randomised look also gets a camera's exposure, white balance, blur, JPEG and
+            // depth holes, drawn per image from a stream of its own (the views stay the same).
+            let mut effects_rng = StdRng::seed_from_u64(world_seed ^ (u64::from(view) << 48));
+            if let Some(effects) =
+                crate::look::CameraEffects::draw(&mut effects_rng, config.params.appearance)
+            {
+                effects
+                    .apply_color(&mut rgb)
+                    .map_err(crate::failed(format!("camera effects on {name}")))?;
+                effects.apply_depth(&mut frame.depth, frame.width);
+                frame.rgb = rgb.as_raw().clone();
+            }
             rgb.save(dir.join("images").join(format!("{name}.png")))
                 .map_err(|e| write_err(out, e))?;
             // Depth in millimetres, 16-bit.

@@ -4,6 +4,7 @@
 
 pub mod export;
 pub mod gridscan;
+pub mod look;
 pub mod render;
 pub mod robot;
 pub mod scan;
@@ -101,12 +102,15 @@ impl Sim {
     ) -> Result<Sim, SimError> {
         let world = World::generate(seed, params).map_err(SimError::World)?;
         let (assets, worldbody, actuators) = robot_mjcf(description.urdf(), &placement);
-        let xml = world.to_mjcf(&ModelExtras {
-            assets,
-            worldbody,
-            actuators,
-        });
-        let model = Arc::new(MjModel::from_xml_string(&xml).map_err(err)?);
+        let model = Arc::new(
+            world
+                .compile(&ModelExtras {
+                    assets,
+                    worldbody,
+                    actuators,
+                })
+                .map_err(SimError::Model)?,
+        );
         let camera_id = model
             .name_to_id(MjtObjBase::mjOBJ_CAMERA, COLOR_CAMERA)
             .ok_or_else(|| SimError::UnknownFrame(COLOR_CAMERA.into()))?;

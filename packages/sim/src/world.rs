@@ -8,6 +8,8 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
+use crate::look::{Appearance, Distractor, Look};
+
 /// Berry class ids, as in strawberry_interfaces/msg/StrawberryDetection.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -42,6 +44,9 @@ pub struct WorldParams {
     pub light: f64,
     /// Height of the gutter's top above the floor, metres.
     pub gutter_height: f64,
+    /// The fixed look (default) or one drawn from the world's seed (`crate::look`).
+    #[serde(skip_serializing_if = "Appearance::is_fixed")]
+    pub appearance: Appearance,
 }
 
 impl Default for WorldParams {
@@ -58,6 +63,7 @@ impl Default for WorldParams {
             // Table-top gutters stand 1.0–1.5 m high; 1.35 m puts the fruit where the RV-2AJ on
             // the Thorvald's deck can face it level (see urdf/README.md).
             gutter_height: 1.35,
+            appearance: Appearance::Fixed,
         }
     }
 }
@@ -191,6 +197,9 @@ pub struct World {
     /// Main light direction and intensity.
     pub sun_dir: [f64; 3],
     pub sun_intensity: f64,
+    /// The drawn look (`None`: the fixed look).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub look: Option<Look>,
 }
 
 fn pick_class(rng: &mut StdRng, mix: &[f64; 3]) -> BerryClass {
@@ -210,7 +219,7 @@ fn normalise(v: [f64; 3]) -> [f64; 3] {
     v.map(|x| x / n)
 }
 
-fn quat_from_euler(roll: f64, pitch: f64, yaw: f64) -> [f64; 4] {
+pub(crate) fn quat_from_euler(roll: f64, pitch: f64, yaw: f64) -> [f64; 4] {
     let (sr, cr) = (roll / 2.0).sin_cos();
     let (sp, cp) = (pitch / 2.0).sin_cos();
     let (sy, cy) = (yaw / 2.0).sin_cos();
@@ -345,6 +354,8 @@ impl World {
             -1.0,
         ]);
         let sun_intensity = p.light * rng.random_range(0.85..1.15);
+        let crowns: Vec<[f64; 3]> = plants.iter().map(|p| p.crown).collect();
+        let look = Look::draw(seed, p.appearance, &crowns, p.gutter_height);
         Ok(World {
             seed,
             params: p.clone(),
@@ -353,15 +364,33 @@ impl World {
             leaves,
             sun_dir,
             sun_intensity,
+            look,
         })
+    }
+
+    /// The world compiled into a MuJoCo model with `extra`, its look's textures painted.
+    pub fn compile(&self, extra: &ModelExtras) -> Result<mujoco_rs::prelude::MjModel, String> {
+        let mut model = mujoco_rs::prelude::MjModel::from_xml_string(&self.to_mjcf(extra))
+            .map_err(|e| format!("{e:?}"))?;
+        if let Some(look) = &self.look {
+            look.paint(&mut model);
+        }
+        Ok(model)
     }
 
     /// The world as MJCF: static geometry (no joints), textured berry meshes, lights, plus
     /// `extra` (the robot, cameras, actuators).
     pub fn to_mjcf(&self, extra: &ModelExtras) -> String {
-        let p = &self.params;
         let mut x = String::new();
         let li = self.sun_intensity;
+        let look = self.look.as_ref();
+        let ambient = look.map_or(1.0, |l| l.ambient);
+        // Hard shadows need a shadow map; the fixed look has none (llvmpipe time).
+        let shadow_size = if look.is_some_and(|l| l.shadows) {
+            1024
+        } else {
+            0
+        };
         let _ = write!(
             x,
             r#"<mujoco model="polytunnel seed {seed}">
@@ -369,7 +398,7 @@ impl World {
   <option timestep="0.002" gravity="0 0 -9.81" integrator="implicitfast"/>
   <visual>
     <global offwidth="640" offheight="480"/>
-    <quality shadowsize="0" offsamples="0" numslices="12" numstacks="8" numquads="1"/>
+    <quality shadowsize="{shadow_size}" offsamples="0" numslices="12" numstacks="8" numquads="1"/>
     <headlight ambient="{a:.3} {a:.3} {a:.3}" diffuse="{d:.3} {d:.3} {d:.3}" specular="0 0 0"/>
     <map znear="0.01" zfar="20"/>
   </visual>
@@ -377,7 +406,60 @@ impl World {
        near plane (znear x extent = 2 cm) past the fruit. -->
   <statistic extent="2" center="0 0 1"/>
   <asset>
-    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.85 0.88 0.9" rgb2="0.6 0.65 0.7" width="64" height="64"/>
+"#,
+            seed = self.seed,
+            a = 0.25 * li * ambient,
+            d = 0.35 * li,
+        );
+        match look {
+            Some(look) => x.push_str(&look.assets()),
+            None => self.fixed_assets(&mut x),
+        }
+        // MuJoCo scales meshes per asset, so each berry gets its own scaled copy of its shape.
+        let shapes: Vec<String> = (0..BERRY_SHAPES).map(berry_mesh_data).collect();
+        for berry in &self.berries {
+            let r = berry.diameter / 2.0;
+            let _ = writeln!(
+                x,
+                r#"    <mesh name="berry_{}" scale="{r:.5} {r:.5} {:.5}" {}/>"#,
+                berry.id, berry.length, shapes[berry.shape]
+            );
+        }
+        let leaves: Vec<&Leaf> = match look {
+            Some(look) => self.leaves.iter().chain(&look.back_leaves).collect(),
+            None => self.leaves.iter().collect(),
+        };
+        if look.is_some() {
+            // Serrated leaflets, one scaled mesh per leaf (MuJoCo scales meshes per asset).
+            let leaflet = crate::look::serrated_leaflet_mesh(0.002);
+            for (i, leaf) in leaves.iter().enumerate() {
+                let s = leaf.size;
+                let _ = writeln!(
+                    x,
+                    r#"    <mesh name="leaflet_{i}" scale="{s:.4} {:.4} 1" {leaflet}/>"#,
+                    s * 0.7
+                );
+            }
+        }
+        x.push_str(&extra.assets);
+        x.push_str("  </asset>\n  <worldbody>\n");
+        self.worldbody(&mut x, &leaves);
+        x.push_str(&extra.worldbody);
+        x.push_str("  </worldbody>\n");
+        if !extra.actuators.is_empty() {
+            x.push_str("  <actuator>\n");
+            x.push_str(&extra.actuators);
+            x.push_str("  </actuator>\n");
+        }
+        x.push_str("</mujoco>\n");
+        x
+    }
+
+    /// The fixed look's textures and materials.
+    fn fixed_assets(&self, x: &mut String) {
+        let _ = write!(
+            x,
+            r#"    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.85 0.88 0.9" rgb2="0.6 0.65 0.7" width="64" height="64"/>
     <texture name="soil" type="2d" builtin="flat" rgb1="0.36 0.28 0.2" mark="random" random="0.2" markrgb="0.45 0.36 0.26" width="256" height="256"/>
     <material name="soil" texture="soil" texrepeat="20 20"/>
     <material name="gutter" rgba="0.12 0.12 0.13 1"/>
@@ -385,10 +467,7 @@ impl World {
     <material name="metal" rgba="0.55 0.57 0.6 1"/>
     <material name="stem" rgba="0.35 0.5 0.2 1"/>
     <material name="calyx" rgba="0.2 0.45 0.12 1"/>
-"#,
-            seed = self.seed,
-            a = 0.25 * li,
-            d = 0.35 * li,
+"#
         );
         // Seven berry textures (thesis Table 4.1): achenes as random marks.
         let textures: [(&str, [f64; 3], [f64; 3], f64); 7] = [
@@ -423,38 +502,53 @@ impl World {
                 0.1
             );
         }
-        // MuJoCo scales meshes per asset, so each berry gets its own scaled copy of its shape.
-        let shapes: Vec<String> = (0..BERRY_SHAPES).map(berry_mesh_data).collect();
-        for berry in &self.berries {
-            let r = berry.diameter / 2.0;
-            let _ = writeln!(
-                x,
-                r#"    <mesh name="berry_{}" scale="{r:.5} {r:.5} {:.5}" {}/>"#,
-                berry.id, berry.length, shapes[berry.shape]
-            );
-        }
-        x.push_str(&extra.assets);
-        x.push_str("  </asset>\n  <worldbody>\n");
+    }
+
+    /// The static scene: light, floor, tunnel, the row, plants, leaves and berries.
+    fn worldbody(&self, x: &mut String, leaves: &[&Leaf]) {
+        let p = &self.params;
+        let li = self.sun_intensity;
+        let look = self.look.as_ref();
         // The floor's third size is MuJoCo's render grid spacing: at 0.1 m the 40 m floor was
         // 160,000 quads of vertex work every frame (a third of a llvmpipe frame); its lights
         // are directional and it casts no shadow, so 5 m changes floor pixels by at most one
         // level of 255 and its depth by under 1e-5 (rounding), nothing else.
+        let sun = look.map_or([1.0; 3], |l| l.sun_rgb).map(|c| c * 0.55 * li);
         let _ = writeln!(
             x,
-            r#"    <light name="sun" directional="true" pos="0 0 5" dir="{:.3} {:.3} {:.3}" diffuse="{i:.3} {i:.3} {i:.3}" castshadow="false"/>
+            r#"    <light name="sun" directional="true" pos="0 0 5" dir="{:.3} {:.3} {:.3}" diffuse="{:.3} {:.3} {:.3}" castshadow="{}"/>
     <geom name="floor" type="plane" size="20 20 5" material="soil" contype="0" conaffinity="0"/>"#,
             self.sun_dir[0],
             self.sun_dir[1],
             self.sun_dir[2],
-            i = 0.55 * li,
+            sun[0],
+            sun[1],
+            sun[2],
+            look.is_some_and(|l| l.shadows),
         );
         // The polytunnel: plastic sides and roof, so the camera sees a tunnel, not an open sky.
+        let (wall, roof) = match look {
+            Some(_) => (r#"material="plastic""#, r#"material="plastic""#),
+            None => (r#"rgba="0.82 0.85 0.82 1""#, r#"rgba="0.9 0.92 0.9 1""#),
+        };
         let _ = writeln!(
             x,
-            r#"    <geom name="tunnel_far" type="box" pos="0 2.3 1.4" size="12 0.01 1.4" rgba="0.82 0.85 0.82 1" contype="0" conaffinity="0"/>
-    <geom name="tunnel_near" type="box" pos="0 -2.8 1.4" size="12 0.01 1.4" rgba="0.82 0.85 0.82 1" contype="0" conaffinity="0"/>
-    <geom name="tunnel_roof" type="box" pos="0 -0.25 2.8" size="12 2.6 0.01" rgba="0.9 0.92 0.9 1" contype="0" conaffinity="0"/>"#
+            r#"    <geom name="tunnel_far" type="box" pos="0 2.3 1.4" size="12 0.01 1.4" {wall} contype="0" conaffinity="0"/>
+    <geom name="tunnel_near" type="box" pos="0 -2.8 1.4" size="12 0.01 1.4" {wall} contype="0" conaffinity="0"/>
+    <geom name="tunnel_roof" type="box" pos="0 -0.25 2.8" size="12 2.6 0.01" {roof} contype="0" conaffinity="0"/>"#
         );
+        if let Some(distance) = look.and_then(|l| l.next_row) {
+            // The next row behind this one: its gutter and a wall of foliage above it.
+            let _ = writeln!(
+                x,
+                r#"    <geom name="next_row_gutter" type="box" pos="0 {:.3} {:.3}" size="12 0.12 0.04" material="gutter" contype="0" conaffinity="0"/>
+    <geom name="next_row_foliage" type="box" pos="0 {:.3} {:.3}" size="12 0.02 0.35" material="next_row" contype="0" conaffinity="0"/>"#,
+                0.05 + distance,
+                p.gutter_height - 0.04,
+                0.05 + distance - 0.12,
+                p.gutter_height - 0.05,
+            );
+        }
         // The row: a gutter on legs with grow bags on it.
         let half = (p.plants_per_row as f64 * p.plant_spacing) / 2.0 + 0.4;
         let h = p.gutter_height;
@@ -487,11 +581,34 @@ impl World {
                 plant.id, c[0], c[1], c[2]
             );
         }
-        for (i, leaf) in self.leaves.iter().enumerate() {
+        for (i, leaf) in leaves.iter().enumerate() {
             let c = leaf.centre;
             let q = leaf.quat;
             let s = leaf.size;
             let m = (leaf.shade * 3.99) as usize;
+            if look.is_some() {
+                let _ = writeln!(
+                    x,
+                    r#"    <body name="leaf_{i}" pos="{:.4} {:.4} {:.4}" quat="{:.4} {:.4} {:.4} {:.4}">
+      <geom name="leaf_{i}_a" type="mesh" mesh="leaflet_{i}" pos="{:.4} 0 0" material="leaf_{m}" contype="0" conaffinity="0"/>
+      <geom name="leaf_{i}_b" type="mesh" mesh="leaflet_{i}" pos="{:.4} {:.4} 0" euler="0 0 1.9" material="leaf_{m}" contype="0" conaffinity="0"/>
+      <geom name="leaf_{i}_c" type="mesh" mesh="leaflet_{i}" pos="{:.4} {:.4} 0" euler="0 0 -1.9" material="leaf_{m}" contype="0" conaffinity="0"/>
+    </body>"#,
+                    c[0],
+                    c[1],
+                    c[2],
+                    q[0],
+                    q[1],
+                    q[2],
+                    q[3],
+                    s,
+                    -0.3 * s,
+                    0.9 * s,
+                    -0.3 * s,
+                    -0.9 * s,
+                );
+                continue;
+            }
             let _ = writeln!(
                 x,
                 r#"    <body name="leaf_{i}" pos="{:.4} {:.4} {:.4}" quat="{:.4} {:.4} {:.4} {:.4}">
@@ -520,21 +637,51 @@ impl World {
             );
         }
         for berry in &self.berries {
+            let material = match look {
+                Some(_) => Look::skin_name(berry.class as usize, berry.id),
+                None => material_of(berry),
+            };
             let _ = writeln!(
                 x,
                 "{}",
-                berry_bodies(berry, &self.plants[berry.plant as usize])
+                berry_bodies(berry, &self.plants[berry.plant as usize], &material)
             );
         }
-        x.push_str(&extra.worldbody);
-        x.push_str("  </worldbody>\n");
-        if !extra.actuators.is_empty() {
-            x.push_str("  <actuator>\n");
-            x.push_str(&extra.actuators);
-            x.push_str("  </actuator>\n");
+        if let Some(look) = look {
+            distractors(x, look, p, half);
         }
-        x.push_str("</mujoco>\n");
-        x
+    }
+}
+
+/// The look's things that are not fruit: an irrigation pipe along the gutter's aisle edge with
+/// a dripper line down to each plant, twine from the roof wire, labels and truss clips.
+fn distractors(x: &mut String, look: &Look, p: &WorldParams, half: f64) {
+    let h = p.gutter_height;
+    if look.pipe {
+        let _ = writeln!(
+            x,
+            r#"    <geom name="pipe" type="cylinder" pos="0 -0.082 {:.3}" euler="0 1.5708 0" size="0.008 {half:.3}" material="pipe" contype="0" conaffinity="0"/>"#,
+            h + 0.005
+        );
+    }
+    for (k, d) in look.distractors.iter().enumerate() {
+        let _ = match d {
+            Distractor::Label { pos, yaw, rgb } => writeln!(
+                x,
+                r#"    <geom name="label_{k}" type="box" pos="{:.4} {:.4} {:.4}" euler="0 0 {yaw:.3}" size="0.012 0.001 0.03" rgba="{:.3} {:.3} {:.3} 1" contype="0" conaffinity="0"/>"#,
+                pos[0], pos[1], pos[2], rgb[0], rgb[1], rgb[2]
+            ),
+            Distractor::Clip { pos, rgb } => writeln!(
+                x,
+                r#"    <geom name="clip_{k}" type="box" pos="{:.4} {:.4} {:.4}" size="0.006 0.004 0.008" rgba="{:.3} {:.3} {:.3} 1" contype="0" conaffinity="0"/>"#,
+                pos[0], pos[1], pos[2], rgb[0], rgb[1], rgb[2]
+            ),
+            Distractor::String { x: sx, y: sy } => writeln!(
+                x,
+                r#"    <geom name="twine_{k}" type="capsule" fromto="{sx:.4} {sy:.4} {:.3} {sx:.4} {sy:.4} 2.6" size="0.0012" material="twine" contype="0" conaffinity="0"/>"#,
+                h + 0.1
+            ),
+        };
     }
 }
 
@@ -619,7 +766,7 @@ fn berry_mesh_data(shape: usize) -> String {
     )
 }
 
-fn berry_bodies(berry: &Berry, plant: &Plant) -> String {
+fn berry_bodies(berry: &Berry, plant: &Plant, material: &str) -> String {
     let q = quat_z_to([-berry.axis[0], -berry.axis[1], -berry.axis[2]]);
     let t = berry.top;
     let r = berry.diameter / 2.0;
@@ -637,7 +784,7 @@ fn berry_bodies(berry: &Berry, plant: &Plant) -> String {
         q[3],
         id = berry.id,
         spin = berry.spin,
-        mat = material_of(berry),
+        mat = material,
     );
     // Calyx: sepals radiating from the top.
     for k in 0..7 {

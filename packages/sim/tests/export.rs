@@ -301,3 +301,58 @@ fn grid_export_shards_and_resumes_to_what_one_run_writes() {
     let _ = std::fs::remove_dir_all(&one);
     let _ = std::fs::remove_dir_all(&two);
 }
+
+#[test]
+fn a_randomised_export_labels_the_same_berries_with_camera_effects_on_the_frames() {
+    let base = std::env::temp_dir().join(format!("sim_export_look_{}", std::process::id()));
+    let run = |appearance, name: &str| {
+        let out = base.join(name);
+        let config = ExportConfig {
+            out: out.clone(),
+            seed: 4,
+            worlds: 3,
+            views: 1,
+            params: WorldParams {
+                appearance,
+                ..WorldParams::default()
+            },
+        };
+        export(&config, &|_| {}).unwrap();
+        out
+    };
+    let fixed = run(sim::look::Appearance::Fixed, "fixed");
+    let looked = run(sim::look::Appearance::Randomised, "randomised");
+    let coco = |dir: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("train/coco.json")).unwrap())
+            .unwrap()
+    };
+    let (a, b) = (coco(&fixed), coco(&looked));
+    // The same views of the same berries (leaves differ, so masks may too).
+    assert_eq!(
+        a["images"].as_array().unwrap().len(),
+        b["images"].as_array().unwrap().len()
+    );
+    assert!(!b["annotations"].as_array().unwrap().is_empty());
+    let image = |dir: &std::path::Path| {
+        image::open(dir.join("train/images/w00000_v00.png"))
+            .unwrap()
+            .to_rgb8()
+    };
+    assert_ne!(image(&fixed), image(&looked));
+    // Depth holes: the randomised depth has more pixels without depth than the fixed one.
+    let holes = |dir: &std::path::Path| {
+        image::open(dir.join("train/depth/w00000_v00.png"))
+            .unwrap()
+            .to_luma16()
+            .pixels()
+            .filter(|p| p.0[0] == 0)
+            .count()
+    };
+    assert!(
+        holes(&looked) > holes(&fixed),
+        "{} vs {}",
+        holes(&looked),
+        holes(&fixed)
+    );
+    let _ = std::fs::remove_dir_all(&base);
+}

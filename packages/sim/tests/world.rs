@@ -132,3 +132,93 @@ fn widest_region_is_on_the_surface_facing_the_viewer() {
         assert!((0.1..0.7).contains(&t), "shape {shape} widest at {t}");
     }
 }
+
+fn compiled_render(world: &World) -> Frame {
+    let model = world.compile(&ModelExtras::worldbody(CAMERA)).unwrap();
+    let mut data = model.make_data();
+    data.forward();
+    let mut renderer = Renderer::new(&model, 320, 240).unwrap();
+    renderer.render(&mut data, 0).unwrap()
+}
+
+#[test]
+fn a_randomised_look_keeps_the_geometry_and_changes_the_pixels() {
+    use sim::look::Appearance;
+    let fixed = World::generate(11, &WorldParams::default()).unwrap();
+    for appearance in [Appearance::Randomised, Appearance::Shifted] {
+        let params = WorldParams {
+            appearance,
+            ..Default::default()
+        };
+        let looked = World::generate(11, &params).unwrap();
+        // The look has its own random stream: the same berries, leaves and plants.
+        assert_eq!(looked.berries, fixed.berries);
+        assert_eq!(looked.leaves, fixed.leaves);
+        assert_eq!(looked.plants, fixed.plants);
+        let look = looked.look.as_ref().expect("a drawn look");
+        assert_eq!(look.appearance, appearance);
+        assert!(!look.back_leaves.is_empty());
+        assert_eq!(World::generate(11, &params).unwrap(), looked);
+        let (a, b) = (compiled_render(&fixed), compiled_render(&looked));
+        assert_ne!(a.rgb, b.rgb, "{appearance:?} renders like the fixed look");
+        // Every berry in view is still a berry geom of the segmentation.
+        let berries_in = |f: &Frame| {
+            let model = World::compile(&looked, &ModelExtras::worldbody(CAMERA)).unwrap();
+            let mut ids: Vec<u32> = f
+                .geom
+                .iter()
+                .filter(|g| **g >= 0)
+                .filter_map(|g| {
+                    model
+                        .id_to_name(MjtObjBase::mjOBJ_GEOM, *g as usize)
+                        .and_then(|n| n.strip_prefix("berry_"))
+                        .and_then(|id| id.parse().ok())
+                })
+                .collect();
+            ids.sort_unstable();
+            ids.dedup();
+            ids
+        };
+        assert!(!berries_in(&b).is_empty(), "no berry in view");
+        // Painted textures: a skin texture is not the flat colour it was declared with.
+        let model = looked.compile(&ModelExtras::worldbody(CAMERA)).unwrap();
+        let id = model
+            .name_to_id(MjtObjBase::mjOBJ_TEXTURE, "skin_0_0")
+            .expect("skin texture");
+        // SAFETY: reading the texture's own bytes of the compiled model.
+        let pixels = unsafe {
+            let m = model.ffi();
+            let n =
+                (*m.tex_width.add(id) * *m.tex_height.add(id) * *m.tex_nchannel.add(id)) as usize;
+            std::slice::from_raw_parts(m.tex_data.add(*m.tex_adr.add(id) as usize), n).to_vec()
+        };
+        let distinct: std::collections::BTreeSet<&[u8]> = pixels.chunks(3).collect();
+        assert!(
+            distinct.len() > 50,
+            "{} colours on a ripe skin",
+            distinct.len()
+        );
+    }
+}
+
+#[test]
+fn the_fixed_look_writes_no_look_and_reads_back() {
+    let world = World::generate(11, &WorldParams::default()).unwrap();
+    let json = serde_json::to_string(&world).unwrap();
+    assert!(!json.contains("look") && !json.contains("appearance"));
+    let shifted = World::generate(
+        11,
+        &WorldParams {
+            appearance: sim::look::Appearance::Shifted,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    // serde_json's float parsing may move the last digit: compare what the look is made of.
+    let back: World = serde_json::from_str(&serde_json::to_string(&shifted).unwrap()).unwrap();
+    let (a, b) = (back.look.unwrap(), shifted.look.unwrap());
+    assert_eq!(a.appearance, b.appearance);
+    assert_eq!(a.ground, b.ground);
+    assert_eq!(a.back_leaves.len(), b.back_leaves.len());
+    assert_eq!(a.distractors.len(), b.distractors.len());
+}

@@ -27,6 +27,12 @@ struct Cli {
     occlusion: f64,
     #[arg(long, default_value_t = 1.0)]
     light: f64,
+    /// The worlds' look: fixed (what the committed models saw), randomised (domain
+    /// randomisation: each world's look and each image's camera effects drawn from the
+    /// training ranges of `sim::look`) or shifted (the held-out ranges: appearance-shifted
+    /// test data).
+    #[arg(long, default_value = "fixed")]
+    appearance: sim::look::Appearance,
     /// Also write the grid-scan accuracy data set (Algorithms 1-2) under OUT/grid.
     #[arg(long)]
     grid: bool,
@@ -78,6 +84,7 @@ fn main() -> anyhow::Result<()> {
         plants_per_row: cli.plants_per_row,
         occlusion: cli.occlusion,
         light: cli.light,
+        appearance: cli.appearance,
         ..Default::default()
     };
     params.validate().map_err(anyhow::Error::msg)?;
