@@ -29,6 +29,7 @@ use image::RgbImage;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use sim::Sim;
+use sim::look::Appearance;
 use sim::world::WorldParams;
 use vision::Mask;
 use vision::metrics::{Matcher, Prediction, THESIS_MIN_SCORE, Truth, widest_rmse};
@@ -79,6 +80,12 @@ struct Scenes {
     occlusion: f64,
     #[arg(long, default_value_t = 1.0)]
     light: f64,
+    /// The worlds' look (`sim::look`): fixed (what the committed models were trained on),
+    /// randomised (the training ranges of domain randomisation) or shifted (the held-out
+    /// ranges: the appearance-shifted test set). Randomised and shifted frames also get the
+    /// camera's exposure, white balance, blur, JPEG and depth holes.
+    #[arg(long, default_value = "fixed")]
+    appearance: Appearance,
 }
 
 #[derive(Subcommand, Debug)]
@@ -121,6 +128,9 @@ enum Command {
         /// tables use 0.8).
         #[arg(long, default_value_t = 0.5)]
         confidence: f32,
+        /// The worlds' look, as for `tables`.
+        #[arg(long, default_value = "fixed")]
+        appearance: Appearance,
     },
 }
 
@@ -144,6 +154,24 @@ struct Scene {
     truths: Vec<GtBerry>,
 }
 
+/// A rendered frame as the camera delivers it: under a randomised look with the camera's
+/// effects (drawn from `seed`), depth in whole millimetres, NaN where there is none.
+fn captured(
+    frame: sim::render::Frame,
+    appearance: Appearance,
+    seed: u64,
+) -> anyhow::Result<(RgbImage, Vec<f32>)> {
+    let mut frame = frame;
+    let mut rgb = RgbImage::from_raw(frame.width as u32, frame.height as u32, frame.rgb)
+        .context("frame size")?;
+    let mut rng = StdRng::seed_from_u64(seed ^ 0xc0ffee);
+    if let Some(effects) = sim::look::CameraEffects::draw(&mut rng, appearance) {
+        effects.apply_color(&mut rgb)?;
+        effects.apply_depth(&mut frame.depth, frame.width);
+    }
+    Ok((rgb, as_sent(&frame.depth)))
+}
+
 /// Depth as the camera driver sends it: whole millimetres, 0 (here NaN) = none.
 fn as_sent(depth: &[f32]) -> Vec<f32> {
     depth
@@ -163,6 +191,7 @@ fn render_scenes(s: &Scenes) -> anyhow::Result<Vec<Scene>> {
         plants_per_row: s.plants_per_row,
         occlusion: s.occlusion,
         light: s.light,
+        appearance: s.appearance,
         ..Default::default()
     };
     params.validate().map_err(anyhow::Error::msg)?;
@@ -203,9 +232,7 @@ fn render_scenes(s: &Scenes) -> anyhow::Result<Vec<Scene>> {
                 }
             })
             .collect();
-        let rgb = RgbImage::from_raw(frame.width as u32, frame.height as u32, frame.rgb)
-            .context("frame size")?;
-        let depth_m = as_sent(&frame.depth);
+        let (rgb, depth_m) = captured(frame, s.appearance, world_seed)?;
         scenes.push(Scene {
             rgb,
             depth_m,
@@ -396,7 +423,7 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
         .map(|c| truths.iter().filter(|t| t.class == c).count())
         .collect();
     println!(
-        "test set: seed {}, {} scenes, {} berries (ripe {}, unripe {}, affected {}), occlusion {}, light {}",
+        "test set: seed {}, {} scenes, {} berries (ripe {}, unripe {}, affected {}), occlusion {}, light {}, {} look",
         s.seed,
         scenes.len(),
         truths.len(),
@@ -404,7 +431,8 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
         counts[1],
         counts[2],
         s.occlusion,
-        s.light
+        s.light,
+        s.appearance.name()
     );
     let mut detected = vec![
         detect_all("RGB", &models.rgb_model, &scenes)?,
@@ -419,6 +447,7 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
     let mut summary = serde_json::json!({
         "seed": s.seed, "scenes": scenes.len(), "berries": truths.len(),
         "occlusion": s.occlusion, "light": s.light, "plants_per_row": s.plants_per_row,
+        "appearance": s.appearance.name(),
     });
     println!("\nTable 6.1 — AP per class (confidence >= 0.8, mask IoU 0.50:0.05:0.75)");
     println!("                 ripe   unripe affected |  thesis (Simulated): ripe unripe");
@@ -673,6 +702,7 @@ fn bench(
         plants_per_row: 3,
         occlusion: 0.3,
         light: 1.0,
+        appearance: Appearance::Fixed,
     })?;
     use interfaces::std_msgs::msg::Header;
     let header = Header {
@@ -829,8 +859,12 @@ fn berry_free_views(
     seed: u64,
     views: u32,
     rho: std::ops::Range<f64>,
+    appearance: Appearance,
 ) -> anyhow::Result<Vec<Scene>> {
-    let params = WorldParams::default();
+    let params = WorldParams {
+        appearance,
+        ..Default::default()
+    };
     let mut rng = StdRng::seed_from_u64(seed);
     let mut out = Vec::new();
     let mut world = 0u64;
@@ -864,9 +898,7 @@ fn berry_free_views(
         if !sim::export::berry_pixels(&sim, &frame).is_empty() {
             continue;
         }
-        let rgb = RgbImage::from_raw(frame.width as u32, frame.height as u32, frame.rgb)
-            .context("frame size")?;
-        let depth_m = as_sent(&frame.depth);
+        let (rgb, depth_m) = captured(frame, appearance, seed ^ u64::from(tries) << 20)?;
         out.push(Scene {
             rgb,
             depth_m,
@@ -877,7 +909,13 @@ fn berry_free_views(
 }
 
 /// False detections per image of each model on berry-free views, near and beyond the clip.
-fn false_detections(models: &Models, views: u32, seed: u64, confidence: f32) -> anyhow::Result<()> {
+fn false_detections(
+    models: &Models,
+    views: u32,
+    seed: u64,
+    confidence: f32,
+    appearance: Appearance,
+) -> anyhow::Result<()> {
     let groups = [
         ("near (22-30 cm)", 0.22..0.30),
         ("beyond the clip (35-60 cm)", 0.35..0.60),
@@ -891,14 +929,20 @@ fn false_detections(models: &Models, views: u32, seed: u64, confidence: f32) -> 
     }
     let mut summary = serde_json::Map::new();
     println!(
-        "False detections per berry-free image (confidence >= {confidence}), seed {seed}, {views} views a group; 95 % bootstrap intervals"
+        "False detections per berry-free image (confidence >= {confidence}), seed {seed}, {} look, {views} views a group; 95 % bootstrap intervals",
+        appearance.name()
     );
     println!(
         "| model | view | per image | images with any | by class (ripe / unripe / affected) |"
     );
     println!("| --- | --- | --- | --- | --- |");
     for (g, (group, rho)) in groups.iter().enumerate() {
-        let scenes = berry_free_views(seed.wrapping_add(g as u64 * 7919), views, rho.clone())?;
+        let scenes = berry_free_views(
+            seed.wrapping_add(g as u64 * 7919),
+            views,
+            rho.clone(),
+            appearance,
+        )?;
         for (name, path) in &named {
             let detected = detect_all(name, path, &scenes)?;
             let mut per_image = vec![0.0f64; scenes.len()];
@@ -964,6 +1008,7 @@ fn main() -> anyhow::Result<()> {
             views,
             seed,
             confidence,
-        } => false_detections(&models, views, seed, confidence),
+            appearance,
+        } => false_detections(&models, views, seed, confidence, appearance),
     }
 }
