@@ -17,6 +17,9 @@ pub struct Params {
     pub light: f64,
     /// Relative frequencies of ripe, unripe, affected berries.
     pub class_mix: Vec<f64>,
+    /// The world's look: `fixed` (what the committed models were trained on), `randomised`
+    /// or `shifted` (drawn from the seed, `sim::look`).
+    pub appearance: String,
     /// Colour and depth frame rate, Hz of sim time.
     pub camera_rate_hz: f64,
     /// Pace: sim seconds per wall second; 0 runs as fast as possible.
@@ -59,6 +62,7 @@ impl Default for Params {
             occlusion: w.occlusion,
             light: w.light,
             class_mix: w.class_mix.to_vec(),
+            appearance: w.appearance.name().to_owned(),
             camera_rate_hz: 30.0,
             rate_factor: 1.0,
             joint_state_rate_hz: 50.0,
@@ -98,6 +102,8 @@ impl Params {
             occlusion: self.occlusion,
             light: self.light,
             class_mix: [mix(0), mix(1), mix(2)],
+            // validate() refuses a name that is not one.
+            appearance: self.appearance.parse().unwrap_or_default(),
             ..WorldParams::default()
         }
     }
@@ -106,6 +112,7 @@ impl Params {
 impl NodeParams for Params {
     fn validate(&self) -> Result<(), String> {
         self.world().validate()?;
+        self.appearance.parse::<sim::look::Appearance>()?;
         if self.class_mix.len() != 3 {
             return Err(format!(
                 "class_mix needs 3 weights (ripe, unripe, affected), got {}",
@@ -146,6 +153,10 @@ impl NodeParams for Params {
                 "sim seconds per wall second; 0 = as fast as possible",
             ),
             ("camera_rate_hz", "colour/depth rate in sim time"),
+            (
+                "appearance",
+                "the world's look: fixed, randomised or shifted (domain randomisation)",
+            ),
         ]
     }
 
@@ -158,6 +169,7 @@ impl NodeParams for Params {
             "occlusion",
             "light",
             "class_mix",
+            "appearance",
             "start_facing_berry",
             "start_distance",
             "camera_rate_hz",
@@ -211,5 +223,30 @@ mod schedule_tests {
         }
         // After a stall the schedule restarts instead of bursting.
         assert_eq!(next_due(0.0, 5.0, 30.0), 5.0 + 1.0 / 30.0);
+    }
+}
+
+#[cfg(test)]
+mod appearance_tests {
+    use super::*;
+
+    #[test]
+    fn the_appearance_reaches_the_world_and_a_bad_one_is_refused_by_name() {
+        let params = Params {
+            appearance: "shifted".into(),
+            ..Params::default()
+        };
+        assert!(params.validate().is_ok());
+        assert_eq!(params.world().appearance, sim::look::Appearance::Shifted);
+        assert_eq!(
+            Params::default().world().appearance,
+            sim::look::Appearance::Fixed
+        );
+        let bad = Params {
+            appearance: "glossy".into(),
+            ..Params::default()
+        };
+        let e = bad.validate().unwrap_err();
+        assert!(e.contains("glossy") && e.contains("randomised"), "{e}");
     }
 }
