@@ -8,6 +8,16 @@ and runs at hundreds of crops per second on a 2-core CPU.
 
     cargo run --release -p sim --bin sim_export -- --out data/seg --seed 1 --worlds 160 --views 3
     .venv-train/bin/python training/widest_region/train.py --data data/seg --out models/widest_region
+
+Fine-tuning the committed model on more data (several exports are concatenated):
+
+    .venv-train/bin/python training/widest_region/train.py --data data/seg data/seg_dr \
+        --init-onnx models/widest_region/widest_region.onnx --epochs 8 --lr 5e-4 --out data/wr_dr
+
+The ONNX graph has each batch norm folded into its convolution (y = W'x + b'); `--init-onnx`
+puts W' back into the convolution and sets the batch norm from that layer's output statistics on
+training crops (running mean m, variance v, weight sqrt(v + eps), bias m + b'), which in eval
+mode is exactly the exported network and in training mode nearly so.
 """
 
 import argparse
@@ -59,6 +69,52 @@ def augment(x: torch.Tensor, y: torch.Tensor, gen: torch.Generator):
     return x, y
 
 
+def from_onnx(model: "WidestRegionNet", path: Path, calibration: torch.Tensor) -> None:
+    """Load an exported WidestRegionNet, unfolding its batch norms (see the module docs)."""
+    import onnx
+    from onnx import numpy_helper
+
+    graph = onnx.load(str(path)).graph
+    tensors = {i.name: torch.from_numpy(numpy_helper.to_array(i).copy()) for i in graph.initializer}
+    convs = [n for n in graph.node if n.op_type == "Conv"]
+    pairs = [(m, bn) for m, bn in zip(model.features.modules(), list(model.features.modules())[1:])
+             if isinstance(m, nn.Conv2d) and isinstance(bn, nn.BatchNorm2d)]
+    if len(convs) != len(pairs):
+        raise SystemExit(f"{path}: {len(convs)} convolutions, the network has {len(pairs)}")
+    biases = []
+    for node, (conv, bn) in zip(convs, pairs):
+        weight = tensors[node.input[1]]
+        if weight.shape != conv.weight.shape:
+            raise SystemExit(f"{path}: {node.input[1]} is {tuple(weight.shape)}, want {tuple(conv.weight.shape)}")
+        conv.weight.data.copy_(weight)
+        biases.append(tensors[node.input[2]])
+        bn.running_mean.zero_()
+        bn.running_var.fill_(1.0 - bn.eps)
+        bn.weight.data.fill_(1.0)
+        bn.bias.data.copy_(biases[-1])
+    for name in ("head.1.weight", "head.1.bias", "head.3.weight", "head.3.bias"):
+        dict(model.named_parameters())[name].data.copy_(tensors[name])
+    stats = {}
+    handles = [conv.register_forward_hook(
+        lambda _m, _i, out, k=k: stats.__setitem__(k, (out.double().mean((0, 2, 3)), out.double().var((0, 2, 3), unbiased=False))))
+        for k, (conv, _bn) in enumerate(pairs)]
+    model.eval()
+    with torch.no_grad():
+        before = model(calibration)
+    for h in handles:
+        h.remove()
+    for k, (_conv, bn) in enumerate(pairs):
+        mean, var = stats[k]
+        bn.running_mean.copy_(mean.float())
+        bn.running_var.copy_(var.float())
+        bn.weight.data.copy_((var + bn.eps).sqrt().float())
+        bn.bias.data.add_(mean.float())
+    with torch.no_grad():
+        drift = (model(calibration) - before).abs().max().item()
+    print(f"initialised from {path}: {len(pairs)} batch norms calibrated on {len(calibration)} crops "
+          f"(eval output moved by {drift:.1e})", flush=True)
+
+
 def rmse_px(model, x, y):
     model.eval()
     with torch.no_grad():
@@ -68,7 +124,9 @@ def rmse_px(model, x, y):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", type=Path, default=Path("data/seg"))
+    ap.add_argument("--data", type=Path, nargs="+", default=[Path("data/seg")],
+                    help="one or more sim_export folders (their crops are concatenated)")
+    ap.add_argument("--init-onnx", type=Path, help="fine-tune this exported model instead of random weights")
     ap.add_argument("--epochs", type=int, default=40)
     ap.add_argument("--batch", type=int, default=32)
     ap.add_argument("--lr", type=float, default=2e-3)
@@ -77,9 +135,17 @@ def main():
     args = ap.parse_args()
     torch.manual_seed(args.seed)
     gen = torch.Generator().manual_seed(args.seed)
-    xt, yt = load(args.data, "train")
-    xv, yv = load(args.data, "val")
+    def load_all(split):
+        parts = [load(d, split) for d in args.data]
+        return torch.cat([p[0] for p in parts]), torch.cat([p[1] for p in parts])
+
+    xt, yt = load_all("train")
+    xv, yv = load_all("val")
     model = WidestRegionNet()
+    if args.init_onnx:
+        pick = torch.randperm(len(xt), generator=torch.Generator().manual_seed(args.seed))[:256]
+        from_onnx(model, args.init_onnx, xt[pick].float() / 255.0)
+        print(f"validation RMSE before fine-tuning {rmse_px(model, xv, yv):.2f} px", flush=True)
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=1e-4)
     steps = args.epochs * ((len(xt) + args.batch - 1) // args.batch)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=args.lr, total_steps=steps)
@@ -114,7 +180,8 @@ def main():
                  "output": "widest region (x, y) in the crop, normalised to [0, 1]"}.items():
         m.metadata_props.add(key=k, value=v)
     onnx.save(m, onnx_path)
-    summary = {"epochs": args.epochs, "batch": args.batch, "lr": args.lr, "seed": args.seed, "data": str(args.data),
+    summary = {"epochs": args.epochs, "batch": args.batch, "lr": args.lr, "seed": args.seed,
+               "data": [str(d) for d in args.data], "init_onnx": str(args.init_onnx) if args.init_onnx else None,
                "train_crops": len(xt), "val_crops": len(xv), "val_rmse_px": round(best, 3),
                "train_seconds": round(time.time() - started), "parameters": sum(p.numel() for p in model.parameters())}
     (args.out / "widest_region.train.json").write_text(json.dumps(summary, indent=2) + "\n")
