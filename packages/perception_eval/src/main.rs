@@ -1,6 +1,6 @@
 //! Perception evaluation on seeded simulated test scenes the training never saw, printing ours
-//! beside the thesis's. Seeds have roles: 1 (and 2) trained the models (`sim_export`), 1000 is
-//! the validation worlds (the deployed model's training stage was chosen there), 3000, the
+//! beside the thesis's. Seeds have roles: 1, 2 and 21 trained the models (`sim_export`), 1000 is
+//! the validation worlds (model choices are made there), 3000, the
 //! default, the test worlds: as many scenes as hold 500 berries, with 95 % bootstrap
 //! intervals over scenes (mAP, and the paired RGB-D − RGB difference) and over berries (RMSE):
 //!
@@ -48,23 +48,25 @@ struct Cli {
 
 #[derive(clap::Args, Debug, Clone)]
 struct Models {
-    /// The RGB model of the comparison (thesis: MaskRCNN).
-    #[arg(long, default_value = "models/detector/strawberry_rgb_e10.onnx")]
+    /// The RGB model (thesis: MaskRCNN): the RGB-D model's architecture, data and training,
+    /// without depth; the one an RGB-only camera deploys.
+    #[arg(long, default_value = "models/detector/strawberry_rgb.onnx")]
     rgb_model: PathBuf,
-    /// The RGB-D model trained with the same recipe (thesis: MaskRCNN-D).
-    #[arg(long, default_value = "models/detector/strawberry_rgbd_e10.onnx")]
-    rgbd_model: PathBuf,
-    /// The RGB-D model the stack deploys (longer training), reported beside the comparison.
+    /// The RGB-D model (thesis: MaskRCNN-D), the detector node's default.
     #[arg(long, default_value = "models/detector/strawberry_rgbd.onnx")]
-    deployed_model: Option<PathBuf>,
+    rgbd_model: PathBuf,
+    /// A third model reported beside the two: by default the previous RGB-D model, trained on
+    /// the fixed look only (`sim::look`).
+    #[arg(long, default_value = "models/detector/strawberry_rgbd_fixed.onnx")]
+    reference_model: Option<PathBuf>,
     #[arg(long, default_value = "models/widest_region/widest_region.onnx")]
     regressor: PathBuf,
 }
 
 #[derive(clap::Args, Debug, Clone)]
 struct Scenes {
-    /// Seed of the test worlds. Seeds have roles: 1 trained the models (`sim_export --seed 1`),
-    /// 1000 is validation (the deployed model's training stage was chosen on it), 3000 is the
+    /// Seed of the test worlds. Seeds have roles: 1, 2 and 21 trained the models (`sim_export`),
+    /// 1000 is validation (every model choice is made on it), 3000 is the
     /// test set reported once.
     #[arg(long, default_value_t = TEST_SEED)]
     seed: u64,
@@ -438,8 +440,8 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
         detect_all("RGB", &models.rgb_model, &scenes)?,
         detect_all("RGB-D", &models.rgbd_model, &scenes)?,
     ];
-    if let Some(path) = models.deployed_model.as_ref().filter(|p| p.exists()) {
-        detected.push(detect_all("RGB-D deployed", path, &scenes)?);
+    if let Some(path) = models.reference_model.as_ref().filter(|p| p.exists()) {
+        detected.push(detect_all("RGB-D fixed look", path, &scenes)?);
     }
     let mut regressor =
         Regressor::load(&models.regressor).context("the widest-region regressor")?;
@@ -514,7 +516,7 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
     );
     if let Some(m) = maps.get(2) {
         println!(
-            "  RGB-D deployed (longer training)  {:.3} {}  0.92   | {:.3}",
+            "  RGB-D fixed look only (previous)  {:.3} {}  0.92   | {:.3}",
             m.0,
             ci(map_ci[2]),
             m.1
@@ -603,8 +605,8 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
         "RGB + regressor",
         "RGB-D + ContourMax",
         "RGB-D + regressor",
-        "RGB-D deployed + ContourMax",
-        "RGB-D deployed + regressor",
+        "RGB-D fixed look + ContourMax",
+        "RGB-D fixed look + regressor",
     ];
     let thesis_64 = [
         thesis_64[0],
@@ -710,10 +712,10 @@ fn bench(
         ..Default::default()
     };
     let k = sim::intrinsics();
-    let deployed = models.deployed_model.clone().filter(|p| p.exists());
+    let reference = models.reference_model.clone().filter(|p| p.exists());
     let mut list = vec![("RGB", &models.rgb_model), ("RGB-D", &models.rgbd_model)];
-    if let Some(p) = deployed.as_ref() {
-        list.push(("RGB-D deployed", p));
+    if let Some(p) = reference.as_ref() {
+        list.push(("RGB-D fixed look", p));
     }
     for (name, path) in list {
         let mut detector = Detector::load(
@@ -921,11 +923,11 @@ fn false_detections(
         ("beyond the clip (35-60 cm)", 0.35..0.60),
     ];
     let mut named: Vec<(&str, &PathBuf)> = vec![
-        ("RGB e10", &models.rgb_model),
-        ("RGB-D e10", &models.rgbd_model),
+        ("RGB", &models.rgb_model),
+        ("RGB-D", &models.rgbd_model),
     ];
-    if let Some(d) = &models.deployed_model {
-        named.push(("deployed RGB-D", d));
+    if let Some(d) = &models.reference_model {
+        named.push(("RGB-D fixed look", d));
     }
     let mut summary = serde_json::Map::new();
     println!(
