@@ -60,7 +60,10 @@ def merged(exports: list[Path]) -> Path:
                 dst.mkdir(parents=True, exist_ok=True)
                 for f in src.iterdir():
                     if f.suffix != ".cache" and not (dst / f"e{k}_{f.name}").exists():
-                        os.link(f, dst / f"e{k}_{f.name}")
+                        try:
+                            os.link(f, dst / f"e{k}_{f.name}")
+                        except FileExistsError:  # a second run merging the same exports now
+                            pass
     yaml = (exports[0] / "dataset.yaml").read_text()
     yaml = "\n".join(f"path: {root}" if l.startswith("path:") else l for l in yaml.splitlines())
     (root / "dataset.yaml").write_text(f"# merged from {', '.join(map(str, exports))}\n{yaml}\n")
