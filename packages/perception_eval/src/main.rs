@@ -922,10 +922,8 @@ fn false_detections(
         ("near (22-30 cm)", 0.22..0.30),
         ("beyond the clip (35-60 cm)", 0.35..0.60),
     ];
-    let mut named: Vec<(&str, &PathBuf)> = vec![
-        ("RGB", &models.rgb_model),
-        ("RGB-D", &models.rgbd_model),
-    ];
+    let mut named: Vec<(&str, &PathBuf)> =
+        vec![("RGB", &models.rgb_model), ("RGB-D", &models.rgbd_model)];
     if let Some(d) = &models.reference_model {
         named.push(("RGB-D fixed look", d));
     }
