@@ -1,5 +1,5 @@
 //! Every live parameter of the detector takes effect when set: the component runs in-process
-//! on a bag (bags/ripe_near: 4 frames, 3 ripe berries each, scores 0.94-0.96), two frames
+//! on a bag (bags/ripe_near: 4 frames, 3 ripe berries each), two frames
 //! with the start values, then a parameter set (as `ros2 param set` makes it through the
 //! executor: validated, then handed to the component), then two more frames.
 
@@ -78,10 +78,44 @@ fn counts(outputs: &[TopicMessage]) -> Vec<usize> {
         .collect()
 }
 
+/// Scores per published array.
+fn scores(outputs: &[TopicMessage]) -> Vec<Vec<f32>> {
+    on(outputs, "/strawberry/detections")
+        .iter()
+        .map(|m| {
+            interfaces::cdr::from_bytes::<StrawberryDetectionArray>(&m.cdr)
+                .unwrap()
+                .detections
+                .iter()
+                .map(|d| d.score)
+                .collect()
+        })
+        .collect()
+}
+
 #[test]
 fn confidence_iou_and_max_detections_reach_the_decoder() {
     let bag = bag();
-    let r = run_with(&bag, |p| p.confidence = 0.955);
+    // A confidence between the frames' lowest and highest scores (whatever the model gives
+    // them) keeps some berries and drops others.
+    let before = scores(&run_with(&bag, |_| {}).before);
+    let low = before.iter().flatten().copied().fold(f32::MAX, f32::min);
+    let high = before.iter().flatten().copied().fold(f32::MIN, f32::max);
+    let frame_min = before
+        .iter()
+        .map(|f| f.iter().copied().fold(f32::MAX, f32::min))
+        .fold(f32::MIN, f32::max);
+    let frame_max = before
+        .iter()
+        .map(|f| f.iter().copied().fold(f32::MIN, f32::max))
+        .fold(f32::MAX, f32::min);
+    assert!(
+        frame_min < frame_max,
+        "scores {before:?} leave no threshold between them"
+    );
+    let threshold = (frame_min + frame_max) / 2.0;
+    assert!(low < threshold && threshold < high);
+    let r = run_with(&bag, |p| p.confidence = f64::from(threshold));
     assert_eq!(counts(&r.before), [3, 3]);
     let after = counts(&r.after);
     assert!(after.iter().all(|&n| (1..3).contains(&n)), "{after:?}");
