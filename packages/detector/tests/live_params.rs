@@ -99,22 +99,16 @@ fn confidence_iou_and_max_detections_reach_the_decoder() {
     // A confidence between the frames' lowest and highest scores (whatever the model gives
     // them) keeps some berries and drops others.
     let before = scores(&run_with(&bag, |_| {}).before);
-    let low = before.iter().flatten().copied().fold(f32::MAX, f32::min);
-    let high = before.iter().flatten().copied().fold(f32::MIN, f32::max);
-    let frame_min = before
-        .iter()
-        .map(|f| f.iter().copied().fold(f32::MAX, f32::min))
-        .fold(f32::MIN, f32::max);
-    let frame_max = before
-        .iter()
-        .map(|f| f.iter().copied().fold(f32::MIN, f32::max))
-        .fold(f32::MAX, f32::min);
+    let lowest = |f: &Vec<f32>| f.iter().copied().fold(f32::MAX, f32::min);
+    let highest = |f: &Vec<f32>| f.iter().copied().fold(f32::MIN, f32::max);
+    // Above every frame's lowest score and below every frame's highest.
+    let frame_min = before.iter().map(lowest).fold(f32::MIN, f32::max);
+    let frame_max = before.iter().map(highest).fold(f32::MAX, f32::min);
     assert!(
         frame_min < frame_max,
         "scores {before:?} leave no threshold between them"
     );
     let threshold = (frame_min + frame_max) / 2.0;
-    assert!(low < threshold && threshold < high);
     let r = run_with(&bag, |p| p.confidence = f64::from(threshold));
     assert_eq!(counts(&r.before), [3, 3]);
     let after = counts(&r.after);

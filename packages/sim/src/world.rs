@@ -586,35 +586,20 @@ impl World {
             let q = leaf.quat;
             let s = leaf.size;
             let m = (leaf.shade * 3.99) as usize;
-            if look.is_some() {
-                let _ = writeln!(
-                    x,
-                    r#"    <body name="leaf_{i}" pos="{:.4} {:.4} {:.4}" quat="{:.4} {:.4} {:.4} {:.4}">
-      <geom name="leaf_{i}_a" type="mesh" mesh="leaflet_{i}" pos="{:.4} 0 0" material="leaf_{m}" contype="0" conaffinity="0"/>
-      <geom name="leaf_{i}_b" type="mesh" mesh="leaflet_{i}" pos="{:.4} {:.4} 0" euler="0 0 1.9" material="leaf_{m}" contype="0" conaffinity="0"/>
-      <geom name="leaf_{i}_c" type="mesh" mesh="leaflet_{i}" pos="{:.4} {:.4} 0" euler="0 0 -1.9" material="leaf_{m}" contype="0" conaffinity="0"/>
-    </body>"#,
-                    c[0],
-                    c[1],
-                    c[2],
-                    q[0],
-                    q[1],
-                    q[2],
-                    q[3],
-                    s,
-                    -0.3 * s,
-                    0.9 * s,
-                    -0.3 * s,
-                    -0.9 * s,
-                );
-                continue;
-            }
+            // The fixed look's leaflets are flat ellipsoids, a drawn look's serrated meshes.
+            let (kind, size) = match look {
+                Some(_) => (format!(r#"type="mesh" mesh="leaflet_{i}""#), String::new()),
+                None => (
+                    r#"type="ellipsoid""#.to_owned(),
+                    format!(r#" size="{:.4} {:.4} 0.0015""#, s, s * 0.7),
+                ),
+            };
             let _ = writeln!(
                 x,
                 r#"    <body name="leaf_{i}" pos="{:.4} {:.4} {:.4}" quat="{:.4} {:.4} {:.4} {:.4}">
-      <geom name="leaf_{i}_a" type="ellipsoid" pos="{:.4} 0 0" size="{:.4} {:.4} 0.0015" material="leaf_{m}" contype="0" conaffinity="0"/>
-      <geom name="leaf_{i}_b" type="ellipsoid" pos="{:.4} {:.4} 0" euler="0 0 1.9" size="{:.4} {:.4} 0.0015" material="leaf_{m}" contype="0" conaffinity="0"/>
-      <geom name="leaf_{i}_c" type="ellipsoid" pos="{:.4} {:.4} 0" euler="0 0 -1.9" size="{:.4} {:.4} 0.0015" material="leaf_{m}" contype="0" conaffinity="0"/>
+      <geom name="leaf_{i}_a" {kind} pos="{:.4} 0 0"{size} material="leaf_{m}" contype="0" conaffinity="0"/>
+      <geom name="leaf_{i}_b" {kind} pos="{:.4} {:.4} 0" euler="0 0 1.9"{size} material="leaf_{m}" contype="0" conaffinity="0"/>
+      <geom name="leaf_{i}_c" {kind} pos="{:.4} {:.4} 0" euler="0 0 -1.9"{size} material="leaf_{m}" contype="0" conaffinity="0"/>
     </body>"#,
                 c[0],
                 c[1],
@@ -624,16 +609,10 @@ impl World {
                 q[2],
                 q[3],
                 s,
-                s,
-                s * 0.7,
                 -0.3 * s,
                 0.9 * s,
-                s,
-                s * 0.7,
                 -0.3 * s,
                 -0.9 * s,
-                s,
-                s * 0.7,
             );
         }
         for berry in &self.berries {
