@@ -67,15 +67,7 @@ fn on<'a>(outputs: &'a [TopicMessage], topic: &str) -> Vec<&'a TopicMessage> {
 
 /// Detections per published array.
 fn counts(outputs: &[TopicMessage]) -> Vec<usize> {
-    on(outputs, "/strawberry/detections")
-        .iter()
-        .map(|m| {
-            interfaces::cdr::from_bytes::<StrawberryDetectionArray>(&m.cdr)
-                .unwrap()
-                .detections
-                .len()
-        })
-        .collect()
+    scores(outputs).iter().map(Vec::len).collect()
 }
 
 /// Scores per published array.

@@ -159,17 +159,15 @@ struct Scene {
 /// A rendered frame as the camera delivers it: under a randomised look with the camera's
 /// effects (drawn from `seed`), depth in whole millimetres, NaN where there is none.
 fn captured(
-    frame: sim::render::Frame,
+    mut frame: sim::render::Frame,
     appearance: Appearance,
     seed: u64,
 ) -> anyhow::Result<(RgbImage, Vec<f32>)> {
-    let mut frame = frame;
     let mut rgb = RgbImage::from_raw(frame.width as u32, frame.height as u32, frame.rgb)
         .context("frame size")?;
     let mut rng = StdRng::seed_from_u64(seed ^ 0xc0ffee);
     if let Some(effects) = sim::look::CameraEffects::draw(&mut rng, appearance) {
-        effects.apply_color(&mut rgb)?;
-        effects.apply_depth(&mut frame.depth, frame.width);
+        effects.apply(&mut rgb, &mut frame.depth)?;
     }
     Ok((rgb, as_sent(&frame.depth)))
 }

@@ -215,7 +215,8 @@ pub fn export(config: &ExportConfig, progress: &dyn Fn(u64)) -> Result<(u64, u64
             let name = format!("w{w:05}_v{view:02}");
             let dir = out.join(split.name());
             let (width, height) = (frame.width as u32, frame.height as u32);
-            let mut rgb = RgbImage::from_raw(width, height, frame.rgb.clone()).expect("frame size");
+            let mut rgb = RgbImage::from_raw(width, height, std::mem::take(&mut frame.rgb))
+                .expect("frame size");
             // A randomised look also gets a camera's exposure, white balance, blur, JPEG and
             // depth holes, drawn per image from a stream of its own (the views stay the same).
             let mut effects_rng = StdRng::seed_from_u64(world_seed ^ (u64::from(view) << 48));
@@ -223,10 +224,8 @@ pub fn export(config: &ExportConfig, progress: &dyn Fn(u64)) -> Result<(u64, u64
                 crate::look::CameraEffects::draw(&mut effects_rng, config.params.appearance)
             {
                 effects
-                    .apply_color(&mut rgb)
+                    .apply(&mut rgb, &mut frame.depth)
                     .map_err(crate::failed(format!("camera effects on {name}")))?;
-                effects.apply_depth(&mut frame.depth, frame.width);
-                frame.rgb = rgb.as_raw().clone();
             }
             rgb.save(dir.join("images").join(format!("{name}.png")))
                 .map_err(|e| write_err(out, e))?;
@@ -244,16 +243,12 @@ pub fn export(config: &ExportConfig, progress: &dyn Fn(u64)) -> Result<(u64, u64
                 .save(dir.join("depth").join(format!("{name}.png")))
                 .map_err(|e| write_err(out, e))?;
             // RGB-D for 4-channel training: alpha = depth clipped at 30 cm, 8 bits (0 = beyond).
+            let pixels = rgb.as_raw();
             let rgbd = RgbaImage::from_fn(width, height, |x, y| {
                 let i = (y * width + x) as usize;
                 let d = frame.depth[i];
                 let a = vision::letterbox::depth_channel(d);
-                image::Rgba([
-                    frame.rgb[i * 3],
-                    frame.rgb[i * 3 + 1],
-                    frame.rgb[i * 3 + 2],
-                    a,
-                ])
+                image::Rgba([pixels[i * 3], pixels[i * 3 + 1], pixels[i * 3 + 2], a])
             });
             rgbd.save(dir.join("images_rgbd").join(format!("{name}.png")))
                 .map_err(|e| write_err(out, e))?;

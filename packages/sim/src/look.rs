@@ -400,8 +400,8 @@ fn look_rng(seed: u64) -> StdRng {
 }
 
 impl Look {
-    /// The look of world `seed` under `appearance` (`None` for the fixed look). `plants` and
-    /// `row` (crown x positions and the gutter height) place the distractors.
+    /// The look of world `seed` under `appearance` (`None` for the fixed look). The plants'
+    /// `crowns` and the `gutter_height` place the leaves behind the fruit and the distractors.
     pub fn draw(
         seed: u64,
         appearance: Appearance,
@@ -928,6 +928,13 @@ impl CameraEffects {
             depth_holes: draw(rng, r.depth_holes),
             seed: rng.random(),
         })
+    }
+
+    /// Both effects on one frame, in place (`depth` row-major at the image's width).
+    pub fn apply(&self, rgb: &mut RgbImage, depth: &mut [f32]) -> Result<(), image::ImageError> {
+        self.apply_color(rgb)?;
+        self.apply_depth(depth, rgb.width() as usize);
+        Ok(())
     }
 
     /// Exposure and white balance, blur, then a JPEG round trip, in place.
