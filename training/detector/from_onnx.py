@@ -86,13 +86,10 @@ def main() -> None:
     model = SegmentationModel(args.arch, ch=channels, nc=len(names), verbose=False)
     model.names = names
     state = model.state_dict()
-    folded = {}
     for key in state:
         if key.endswith(("running_mean", "running_var", "num_batches_tracked")) or ".bn." in key:
             continue
         source = weights.get(key)
-        if key.endswith("conv.weight") and key.replace("conv.weight", "bn.weight") in state:
-            folded[key] = weights[key.replace(".weight", ".bias")]
         if source is None:
             raise SystemExit(f"{key} is not in {args.onnx}: not a {args.arch} export?")
         if key == "model.0.conv.weight" and channels != source_channels:
@@ -106,13 +103,13 @@ def main() -> None:
     model.load_state_dict(state)
 
     # Batch norms as the identity plus the folded bias first (eval mode then equals the ONNX),
-    # then their statistics from the calibration images, one layer after another.
+    # then, from one eval pass over the calibration images, each layer's own statistics.
     convs = [(n, m) for n, m in model.named_modules() if isinstance(m, Conv) and hasattr(m, "bn")]
     for name, m in convs:
         m.bn.running_mean.zero_()
         m.bn.running_var.fill_(1.0 - m.bn.eps)
         m.bn.weight.data.fill_(1.0)
-        m.bn.bias.data.copy_(folded[f"{name}.conv.weight"])
+        m.bn.bias.data.copy_(weights[f"{name}.conv.bias"])
     stats = {}
 
     def hook(name):
