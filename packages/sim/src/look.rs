@@ -106,8 +106,8 @@ pub struct Ranges {
     pub specular: Span,
     pub shininess: Span,
     pub leaf: HsvRange,
-    /// Extra leaves behind the fruit, per plant (at least, at most).
-    pub back_leaves: (u32, u32),
+    /// Extra leaves behind the fruit, per plant: bands of (at least, at most).
+    pub back_leaves: &'static [(u32, u32)],
     /// Gutter, grow bag, tunnel plastic colours: one of these, jittered by ±0.04.
     pub gutter: &'static [[f64; 3]],
     pub bag: &'static [[f64; 3]],
@@ -144,18 +144,26 @@ pub enum Ground {
     Mat,
     Gravel,
     Grass,
+    /// Straw mulch between the rows.
+    Straw,
+    /// A concrete or compacted path.
+    Concrete,
 }
 
-/// The training ranges.
+/// The training ranges. Wherever a held-out band of [`SHIFTED`] can be flanked, training bands
+/// lie on both sides of it: a shifted world's values are gaps the model never saw inside the
+/// spread it did see, so the shifted set tests generalisation across the ranges rather than
+/// extrapolation beyond them (what the first version of these ranges measured: the shifted set
+/// read 0.13 mAP). Saturation, value and specular above the held-out bands cannot be flanked.
 pub const TRAIN: Ranges = Ranges {
-    kelvin: &[(4500.0, 7000.0)],
-    sun: &[(0.75, 1.3)],
-    ambient: &[(0.7, 1.4)],
-    shadows: 0.5,
+    kelvin: &[(2000.0, 2600.0), (4100.0, 7900.0), (11100.0, 13500.0)],
+    sun: &[(0.35, 0.48), (0.72, 1.33), (1.62, 1.85)],
+    ambient: &[(0.25, 0.38), (0.67, 1.43), (1.82, 2.1)],
+    shadows: 0.6,
     ripe: HsvRange {
-        hue: &[(352.0, 368.0)],
-        saturation: &[(0.75, 0.95)],
-        value: &[(0.55, 0.9)],
+        hue: &[(330.0, 339.0), (352.0, 368.0), (377.0, 384.0)],
+        saturation: &[(0.5, 0.59), (0.75, 0.95)],
+        value: &[(0.3, 0.39), (0.55, 0.9)],
     },
     unripe: &[
         // Green.
@@ -170,39 +178,87 @@ pub const TRAIN: Ranges = Ranges {
             saturation: &[(0.08, 0.2)],
             value: &[(0.85, 0.95)],
         },
+        // Yellowish green.
+        HsvRange {
+            hue: &[(40.0, 54.0)],
+            saturation: &[(0.35, 0.5)],
+            value: &[(0.7, 0.85)],
+        },
+        // Blushing, either side of the held-out pink: lilac and salmon tinges.
+        HsvRange {
+            hue: &[(320.0, 339.0), (356.0, 368.0)],
+            saturation: &[(0.12, 0.3)],
+            value: &[(0.86, 0.96)],
+        },
+        // Turning: pink.
+        HsvRange {
+            hue: &[(350.0, 365.0)],
+            saturation: &[(0.32, 0.45)],
+            value: &[(0.8, 0.95)],
+        },
     ],
-    lesion_cover: &[(0.25, 0.6)],
+    lesion_cover: &[(0.03, 0.09), (0.25, 0.6), (0.81, 0.92)],
     achene: HsvRange {
-        hue: &[(42.0, 58.0)],
+        hue: &[(2.0, 9.0), (31.0, 69.0), (91.0, 100.0)],
         saturation: &[(0.5, 0.75)],
-        value: &[(0.7, 0.9)],
+        value: &[(0.35, 0.49), (0.7, 0.9)],
     },
-    specular: &[(0.3, 0.7)],
-    shininess: &[(0.4, 0.9)],
+    specular: &[(0.1, 0.72)],
+    shininess: &[(0.0, 0.08), (0.37, 0.95)],
     leaf: HsvRange {
-        hue: &[(85.0, 125.0)],
-        saturation: &[(0.45, 0.8)],
-        value: &[(0.25, 0.55)],
+        hue: &[(48.0, 59.0), (85.0, 125.0), (146.0, 160.0)],
+        saturation: &[(0.2, 0.29), (0.45, 0.8), (0.91, 1.0)],
+        value: &[(0.1, 0.17), (0.25, 0.55), (0.66, 0.75)],
     },
-    back_leaves: (2, 8),
-    gutter: &[[0.1, 0.1, 0.11], [0.25, 0.25, 0.26], [0.85, 0.85, 0.84]],
-    bag: &[[0.9, 0.9, 0.88], [0.12, 0.12, 0.12]],
-    plastic: &[[0.82, 0.85, 0.82], [0.9, 0.9, 0.9], [0.75, 0.78, 0.78]],
-    ground: &[Ground::Soil, Ground::Mat],
-    next_row: 0.5,
-    next_row_distance: &[(1.0, 1.4)],
+    back_leaves: &[(2, 8), (15, 18)],
+    gutter: &[
+        [0.1, 0.1, 0.11],
+        [0.25, 0.25, 0.26],
+        [0.85, 0.85, 0.84],
+        [0.05, 0.2, 0.05],
+        [0.25, 0.5, 0.25],
+        [0.45, 0.47, 0.5],
+        [0.75, 0.77, 0.8],
+    ],
+    bag: &[
+        [0.9, 0.9, 0.88],
+        [0.12, 0.12, 0.12],
+        [0.3, 0.2, 0.12],
+        [0.6, 0.45, 0.3],
+        [0.55, 0.57, 0.6],
+        [0.85, 0.87, 0.9],
+    ],
+    plastic: &[
+        [0.82, 0.85, 0.82],
+        [0.9, 0.9, 0.9],
+        [0.75, 0.78, 0.78],
+        [0.95, 0.9, 0.55],
+        [0.8, 0.8, 0.6],
+        [0.6, 0.72, 0.95],
+        [0.82, 0.9, 1.0],
+    ],
+    ground: &[Ground::Soil, Ground::Mat, Ground::Straw, Ground::Concrete],
+    next_row: 0.6,
+    next_row_distance: &[(0.4, 0.55), (1.0, 1.4)],
+    // Fruit-coloured ones among them (dark red, salmon, burnt and light orange, magenta), so
+    // that a red label is not a berry; the held-out ones lie between.
     distractor: &[
         [0.95, 0.95, 0.92],
         [0.2, 0.6, 0.2],
         [0.95, 0.85, 0.1],
         [0.2, 0.3, 0.8],
+        [0.6, 0.0, 0.05],
+        [0.95, 0.3, 0.35],
+        [0.95, 0.7, 0.35],
+        [0.8, 0.35, 0.6],
+        [0.7, 0.25, 0.05],
     ],
     camera: CameraRanges {
-        exposure: &[(0.8, 1.25)],
-        white_balance: &[(0.0, 0.06)],
-        blur: &[(0.0, 0.8)],
-        jpeg_quality: &[(70.0, 95.0)],
-        depth_holes: &[(0.0, 0.02)],
+        exposure: &[(0.45, 0.58), (0.8, 1.26), (1.52, 1.7)],
+        white_balance: &[(0.0, 0.075), (0.16, 0.2)],
+        blur: &[(0.0, 0.95), (1.65, 2.2)],
+        jpeg_quality: &[(25.0, 38.0), (62.0, 95.0)],
+        depth_holes: &[(0.0, 0.028), (0.065, 0.09)],
     },
 };
 
@@ -244,7 +300,7 @@ pub const SHIFTED: Ranges = Ranges {
         saturation: &[(0.3, 0.44), (0.81, 0.9)],
         value: &[(0.18, 0.24), (0.56, 0.65)],
     },
-    back_leaves: (9, 14),
+    back_leaves: &[(9, 14)],
     gutter: &[[0.15, 0.35, 0.15], [0.6, 0.62, 0.64]],
     bag: &[[0.45, 0.32, 0.2], [0.7, 0.72, 0.75]],
     plastic: &[[0.9, 0.88, 0.7], [0.7, 0.8, 0.92]],
@@ -479,7 +535,13 @@ impl Look {
         let leaf_specular = rng.random_range(0.05..0.4);
         let mut back_leaves = Vec::new();
         for (plant, c) in crowns.iter().enumerate() {
-            for _ in 0..rng.random_range(ranges.back_leaves.0..=ranges.back_leaves.1) {
+            // A band is drawn only where there are several, so a one-band look's stream (the
+            // held-out one) is what it was when it had a plain (at least, at most).
+            let (fewest, most) = match ranges.back_leaves {
+                [band] => *band,
+                bands => pick(&mut rng, bands),
+            };
+            for _ in 0..rng.random_range(fewest..=most) {
                 back_leaves.push(Leaf {
                     plant: plant as u32,
                     centre: [
@@ -823,6 +885,14 @@ fn paint_ground(ground: Ground, seed: u32, u: f64, v: f64) -> [f64; 3] {
             let blades = fbm(u * 80.0, v * 12.0, seed ^ 0x33);
             [0.2, 0.42, 0.12].map(|x| x * (0.6 + 0.8 * blades))
         }
+        Ground::Straw => {
+            // Long stalks lying every which way: two crossed streak directions.
+            let along = fbm(u * 90.0, v * 8.0, seed ^ 0x51);
+            let across = fbm(u * 8.0, v * 90.0, seed ^ 0x52);
+            let stalk = along.max(across);
+            [0.78, 0.66, 0.38].map(|x| x * (0.45 + 0.75 * stalk))
+        }
+        Ground::Concrete => [0.62, 0.61, 0.58].map(|x| x * (0.85 + 0.25 * n)),
     }
 }
 
@@ -1010,11 +1080,16 @@ mod tests {
             ("sun", t.sun, s.sun),
             ("ambient", t.ambient, s.ambient),
             ("ripe hue", t.ripe.hue, s.ripe.hue),
+            ("ripe saturation", t.ripe.saturation, s.ripe.saturation),
+            ("ripe value", t.ripe.value, s.ripe.value),
             ("lesions", t.lesion_cover, s.lesion_cover),
             ("achene hue", t.achene.hue, s.achene.hue),
             ("specular", t.specular, s.specular),
             ("shininess", t.shininess, s.shininess),
             ("leaf hue", t.leaf.hue, s.leaf.hue),
+            ("leaf saturation", t.leaf.saturation, s.leaf.saturation),
+            ("leaf value", t.leaf.value, s.leaf.value),
+            ("achene value", t.achene.value, s.achene.value),
             ("next row", t.next_row_distance, s.next_row_distance),
             ("exposure", t.camera.exposure, s.camera.exposure),
             (
@@ -1043,6 +1118,56 @@ mod tests {
             }
         }
         assert!(s.ground.iter().all(|g| !t.ground.contains(g)));
+        // An unripe stage is a box in HSV: a held-out one is apart from every training one
+        // along some axis.
+        for held_out in s.unripe {
+            for seen in t.unripe {
+                assert!(
+                    !overlap(held_out.hue, seen.hue)
+                        || !overlap(held_out.saturation, seen.saturation)
+                        || !overlap(held_out.value, seen.value),
+                    "unripe stage {held_out:?} overlaps {seen:?}"
+                );
+            }
+        }
+        for &(a0, a1) in s.back_leaves {
+            assert!(t.back_leaves.iter().all(|&(b0, b1)| a1 < b0 || b1 < a0));
+        }
+    }
+
+    #[test]
+    fn held_out_bands_lie_inside_the_training_spread_where_they_can() {
+        // Every held-out band that has training values on both sides (the point of the
+        // flanking bands) for the factors the shifted set mostly extrapolated before.
+        let flanked = |train: Span, held_out: Span| {
+            held_out.iter().all(|(h0, h1)| {
+                train.iter().any(|(_, t1)| t1 < h0) && train.iter().any(|(t0, _)| t0 > h1)
+            })
+        };
+        let (t, s) = (&TRAIN, &SHIFTED);
+        for (name, a, b) in [
+            ("kelvin", t.kelvin, s.kelvin),
+            ("sun", t.sun, s.sun),
+            ("ambient", t.ambient, s.ambient),
+            ("ripe hue", t.ripe.hue, s.ripe.hue),
+            ("lesions", t.lesion_cover, s.lesion_cover),
+            ("achene hue", t.achene.hue, s.achene.hue),
+            ("leaf hue", t.leaf.hue, s.leaf.hue),
+            ("leaf saturation", t.leaf.saturation, s.leaf.saturation),
+            ("leaf value", t.leaf.value, s.leaf.value),
+            ("next row", t.next_row_distance, s.next_row_distance),
+            ("exposure", t.camera.exposure, s.camera.exposure),
+            (
+                "white balance",
+                t.camera.white_balance,
+                s.camera.white_balance,
+            ),
+            ("blur", t.camera.blur, s.camera.blur),
+            ("jpeg", t.camera.jpeg_quality, s.camera.jpeg_quality),
+            ("holes", t.camera.depth_holes, s.camera.depth_holes),
+        ] {
+            assert!(flanked(a, b), "{name}: {b:?} is not inside {a:?}");
+        }
     }
 
     #[test]
