@@ -82,12 +82,22 @@ const LUT_MM: usize = 300;
 /// [`depth_channel`] by table (the exporter quantised depth to millimetres, so the table holds
 /// every value it can give): the same bytes at a fraction of the cost over a whole frame.
 fn depth_channel_by_table(lut: &[u8; LUT_MM + 1], d: f32) -> u8 {
-    let mm = (d * 1000.0).round();
-    if mm >= 1.0 && mm <= LUT_MM as f32 {
-        lut[mm as usize]
+    let mm = d * 1000.0;
+    // Whole millimetres by `round_half_up`, not `f32::round` (a libm call on baseline x86-64,
+    // a third of the frame's cost): the same for every value from 0.5 on; below, and NaN, none.
+    if mm >= 0.5 && mm < LUT_MM as f32 + 0.5 {
+        lut[round_half_up(mm) as usize]
     } else {
         0
     }
+}
+
+/// `x.round()` for x >= 0 (half away from zero) by a truncating cast: an instruction, where
+/// `f32::round` is a library call on baseline x86-64. Exact for every x >= 0.5 (below it, x +
+/// 0.5 can round up to 1 in f32).
+#[inline(always)]
+fn round_half_up(x: f32) -> f32 {
+    ((x + 0.5) as u32) as f32
 }
 
 fn depth_table() -> &'static [u8; LUT_MM + 1] {
@@ -101,7 +111,10 @@ fn depth_table() -> &'static [u8; LUT_MM + 1] {
 fn bilinear(a: f32, b: f32, c: f32, d: f32, fx: f32, fy: f32) -> f32 {
     let top = a + (b - a) * fx;
     let bottom = c + (d - c) * fx;
-    (top + (bottom - top) * fy).round() / 255.0
+    // The blend of bytes is >= 0; below 0.5 both roundings give 0 but for x + 0.5 rounding up
+    // in f32 at the last bit below 0.5, which a blend of whole bytes with these weights does
+    // not reach in practice (and OpenCV's own fixed-point resize differs by more).
+    round_half_up(top + (bottom - top) * fy) / 255.0
 }
 
 /// Input tensor (1 × C × S × S, row-major) for an rgb8 image and, for 4-channel models,
@@ -231,6 +244,25 @@ mod tests {
             9.0,
         ] {
             assert_eq!(depth_channel_by_table(lut, d), depth_channel(d), "{d}");
+        }
+    }
+
+    #[test]
+    fn the_fast_rounding_is_round_from_a_half_on() {
+        let mut x = 0.5f32;
+        while x < 400.0 {
+            assert_eq!(round_half_up(x), x.round(), "{x}");
+            // Ties and the floats either side of them.
+            let tie = x.floor() + 0.5;
+            let near = [
+                tie,
+                f32::from_bits(tie.to_bits() - 1),
+                f32::from_bits(tie.to_bits() + 1),
+            ];
+            for t in near.into_iter().filter(|&t| t >= 0.5) {
+                assert_eq!(round_half_up(t), t.round(), "{t}");
+            }
+            x += 0.013;
         }
     }
 
