@@ -1,6 +1,6 @@
 //! Perception evaluation on seeded simulated test scenes the training never saw, printing ours
-//! beside the thesis's. Seeds have roles: 1, 2 and 21 trained the models (`sim_export`), 1000 is
-//! the validation worlds (model choices are made there), 3000, the
+//! beside the thesis's. Seeds have roles: 1, 2, 21, 31 and 41 trained the models (`sim_export`), 1000
+//! is the validation worlds (model choices are made there), 3000, the
 //! default, the test worlds: as many scenes as hold 500 berries, with 95 % bootstrap
 //! intervals over scenes (mAP, and the paired RGB-D − RGB difference) and over berries (RMSE):
 //!
@@ -65,8 +65,8 @@ struct Models {
 
 #[derive(clap::Args, Debug, Clone)]
 struct Scenes {
-    /// Seed of the test worlds. Seeds have roles: 1, 2 and 21 trained the models (`sim_export`),
-    /// 1000 is validation (every model choice is made on it), 3000 is the
+    /// Seed of the test worlds. Seeds have roles: 1, 2, 21, 31 and 41 trained the models
+    /// (`sim_export`), 1000 is validation (every model choice is made on it), 3000 is the
     /// test set reported once.
     #[arg(long, default_value_t = TEST_SEED)]
     seed: u64,
@@ -82,7 +82,7 @@ struct Scenes {
     occlusion: f64,
     #[arg(long, default_value_t = 1.0)]
     light: f64,
-    /// The worlds' look (`sim::look`): fixed (what the committed models were trained on),
+    /// The worlds' look (`sim::look`): fixed (the default world's; every committed model saw it),
     /// randomised (the training ranges of domain randomisation) or shifted (the held-out
     /// ranges: the appearance-shifted test set). Randomised and shifted frames also get the
     /// camera's exposure, white balance, blur, JPEG and depth holes.

@@ -28,7 +28,7 @@ use crate::world::Leaf;
 #[serde(rename_all = "snake_case")]
 pub enum Appearance {
     /// The fixed look (flat-textured berries, ellipsoid leaflets, grey tunnel, white light):
-    /// what the committed models were trained on. The default.
+    /// the default world's; every committed model was trained on it.
     #[default]
     Fixed,
     /// Drawn from the training ranges ([`TRAIN`]).

@@ -17,7 +17,7 @@ pub struct Params {
     pub light: f64,
     /// Relative frequencies of ripe, unripe, affected berries.
     pub class_mix: Vec<f64>,
-    /// The world's look: `fixed` (what the committed models were trained on), `randomised`
+    /// The world's look: `fixed` (the default; every committed model saw it), `randomised`
     /// or `shifted` (drawn from the seed, `sim::look`).
     pub appearance: String,
     /// Colour and depth frame rate, Hz of sim time.

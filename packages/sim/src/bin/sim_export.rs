@@ -27,7 +27,7 @@ struct Cli {
     occlusion: f64,
     #[arg(long, default_value_t = 1.0)]
     light: f64,
-    /// The worlds' look: fixed (what the committed models saw), randomised (domain
+    /// The worlds' look: fixed (the default world's), randomised (domain
     /// randomisation: each world's look and each image's camera effects drawn from the
     /// training ranges of `sim::look`) or shifted (the held-out ranges: appearance-shifted
     /// test data).
