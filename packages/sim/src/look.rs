@@ -1068,6 +1068,49 @@ impl CameraEffects {
 mod tests {
     use super::*;
 
+    /// Every factor drawn from spans: its name, training and held-out spans, and whether the
+    /// held-out bands are flanked by training ones (not where they reach the top of the scale).
+    fn factor_spans() -> Vec<(&'static str, Span, Span, bool)> {
+        let (t, s) = (&TRAIN, &SHIFTED);
+        vec![
+            ("kelvin", t.kelvin, s.kelvin, true),
+            ("sun", t.sun, s.sun, true),
+            ("ambient", t.ambient, s.ambient, true),
+            ("ripe hue", t.ripe.hue, s.ripe.hue, true),
+            (
+                "ripe saturation",
+                t.ripe.saturation,
+                s.ripe.saturation,
+                false,
+            ),
+            ("ripe value", t.ripe.value, s.ripe.value, false),
+            ("lesions", t.lesion_cover, s.lesion_cover, true),
+            ("achene hue", t.achene.hue, s.achene.hue, true),
+            ("achene value", t.achene.value, s.achene.value, true),
+            ("specular", t.specular, s.specular, false),
+            ("shininess", t.shininess, s.shininess, true),
+            ("leaf hue", t.leaf.hue, s.leaf.hue, true),
+            (
+                "leaf saturation",
+                t.leaf.saturation,
+                s.leaf.saturation,
+                true,
+            ),
+            ("leaf value", t.leaf.value, s.leaf.value, true),
+            ("next row", t.next_row_distance, s.next_row_distance, true),
+            ("exposure", t.camera.exposure, s.camera.exposure, true),
+            (
+                "white balance",
+                t.camera.white_balance,
+                s.camera.white_balance,
+                true,
+            ),
+            ("blur", t.camera.blur, s.camera.blur, true),
+            ("jpeg", t.camera.jpeg_quality, s.camera.jpeg_quality, true),
+            ("holes", t.camera.depth_holes, s.camera.depth_holes, true),
+        ]
+    }
+
     #[test]
     fn training_and_held_out_ranges_do_not_overlap() {
         let overlap = |a: Span, b: Span| {
@@ -1075,32 +1118,7 @@ mod tests {
                 .any(|(a0, a1)| b.iter().any(|(b0, b1)| a0 < b1 && b0 < a1))
         };
         let (t, s) = (&TRAIN, &SHIFTED);
-        for (name, a, b) in [
-            ("kelvin", t.kelvin, s.kelvin),
-            ("sun", t.sun, s.sun),
-            ("ambient", t.ambient, s.ambient),
-            ("ripe hue", t.ripe.hue, s.ripe.hue),
-            ("ripe saturation", t.ripe.saturation, s.ripe.saturation),
-            ("ripe value", t.ripe.value, s.ripe.value),
-            ("lesions", t.lesion_cover, s.lesion_cover),
-            ("achene hue", t.achene.hue, s.achene.hue),
-            ("specular", t.specular, s.specular),
-            ("shininess", t.shininess, s.shininess),
-            ("leaf hue", t.leaf.hue, s.leaf.hue),
-            ("leaf saturation", t.leaf.saturation, s.leaf.saturation),
-            ("leaf value", t.leaf.value, s.leaf.value),
-            ("achene value", t.achene.value, s.achene.value),
-            ("next row", t.next_row_distance, s.next_row_distance),
-            ("exposure", t.camera.exposure, s.camera.exposure),
-            (
-                "white balance",
-                t.camera.white_balance,
-                s.camera.white_balance,
-            ),
-            ("blur", t.camera.blur, s.camera.blur),
-            ("jpeg", t.camera.jpeg_quality, s.camera.jpeg_quality),
-            ("holes", t.camera.depth_holes, s.camera.depth_holes),
-        ] {
+        for (name, a, b, _) in factor_spans() {
             assert!(!overlap(a, b), "{name}: {a:?} overlaps {b:?}");
         }
         for (name, train, shifted) in [
@@ -1137,35 +1155,14 @@ mod tests {
 
     #[test]
     fn held_out_bands_lie_inside_the_training_spread_where_they_can() {
-        // Every held-out band that has training values on both sides (the point of the
-        // flanking bands) for the factors the shifted set mostly extrapolated before.
+        // Training values on both sides of every held-out band that can be flanked: the
+        // shifted set then tests what lies between seen values, not beyond them.
         let flanked = |train: Span, held_out: Span| {
             held_out.iter().all(|(h0, h1)| {
                 train.iter().any(|(_, t1)| t1 < h0) && train.iter().any(|(t0, _)| t0 > h1)
             })
         };
-        let (t, s) = (&TRAIN, &SHIFTED);
-        for (name, a, b) in [
-            ("kelvin", t.kelvin, s.kelvin),
-            ("sun", t.sun, s.sun),
-            ("ambient", t.ambient, s.ambient),
-            ("ripe hue", t.ripe.hue, s.ripe.hue),
-            ("lesions", t.lesion_cover, s.lesion_cover),
-            ("achene hue", t.achene.hue, s.achene.hue),
-            ("leaf hue", t.leaf.hue, s.leaf.hue),
-            ("leaf saturation", t.leaf.saturation, s.leaf.saturation),
-            ("leaf value", t.leaf.value, s.leaf.value),
-            ("next row", t.next_row_distance, s.next_row_distance),
-            ("exposure", t.camera.exposure, s.camera.exposure),
-            (
-                "white balance",
-                t.camera.white_balance,
-                s.camera.white_balance,
-            ),
-            ("blur", t.camera.blur, s.camera.blur),
-            ("jpeg", t.camera.jpeg_quality, s.camera.jpeg_quality),
-            ("holes", t.camera.depth_holes, s.camera.depth_holes),
-        ] {
+        for (name, a, b, _) in factor_spans().into_iter().filter(|f| f.3) {
             assert!(flanked(a, b), "{name}: {b:?} is not inside {a:?}");
         }
     }
