@@ -83,8 +83,8 @@ const LUT_MM: usize = 300;
 /// every value it can give): the same bytes at a fraction of the cost over a whole frame.
 fn depth_channel_by_table(lut: &[u8; LUT_MM + 1], d: f32) -> u8 {
     let mm = d * 1000.0;
-    // Whole millimetres by `round_half_up`, not `f32::round` (a libm call on baseline x86-64,
-    // a third of the frame's cost): the same for every value from 0.5 on; below, and NaN, none.
+    // Whole millimetres by `round_half_up` (the same as `f32::round` from 0.5 on); below 0.5
+    // mm, and NaN, no depth.
     if mm >= 0.5 && mm < LUT_MM as f32 + 0.5 {
         lut[round_half_up(mm) as usize]
     } else {
@@ -111,9 +111,8 @@ fn depth_table() -> &'static [u8; LUT_MM + 1] {
 fn bilinear(a: f32, b: f32, c: f32, d: f32, fx: f32, fy: f32) -> f32 {
     let top = a + (b - a) * fx;
     let bottom = c + (d - c) * fx;
-    // The blend of bytes is >= 0; below 0.5 both roundings give 0 but for x + 0.5 rounding up
-    // in f32 at the last bit below 0.5, which a blend of whole bytes with these weights does
-    // not reach in practice (and OpenCV's own fixed-point resize differs by more).
+    // A blend of bytes is >= 0: `round_half_up` differs from `round` only at the one float
+    // just below 0.5, by one grey level (OpenCV's fixed-point resize differs by more).
     round_half_up(top + (bottom - top) * fy) / 255.0
 }
 
