@@ -59,11 +59,12 @@ def merged(exports: list[Path]) -> Path:
                 dst = root / split / sub
                 dst.mkdir(parents=True, exist_ok=True)
                 for f in src.iterdir():
-                    if f.suffix != ".cache" and not (dst / f"e{k}_{f.name}").exists():
-                        try:
-                            os.link(f, dst / f"e{k}_{f.name}")
-                        except FileExistsError:  # a second run merging the same exports now
-                            pass
+                    if f.suffix == ".cache":
+                        continue
+                    try:
+                        os.link(f, dst / f"e{k}_{f.name}")
+                    except FileExistsError:  # merged before, or by a second run right now
+                        pass
     yaml = (exports[0] / "dataset.yaml").read_text()
     yaml = "\n".join(f"path: {root}" if l.startswith("path:") else l for l in yaml.splitlines())
     (root / "dataset.yaml").write_text(f"# merged from {', '.join(map(str, exports))}\n{yaml}\n")
