@@ -249,6 +249,7 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--channels", type=int, choices=(3, 4), default=3)
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--resume", action="store_true", help="carry on from OUT/resume.pt (written after every epoch)")
     args = ap.parse_args()
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
@@ -269,7 +270,24 @@ def main():
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=args.lr, total_steps=steps)
     best, best_state, history = -float("inf"), None, []
     H, K = args.heads, args.k
-    for epoch in range(args.epochs):
+    start_epoch = 0
+    resume_path = os.path.join(args.out, "resume.pt")
+    if args.resume and os.path.exists(resume_path):
+        # A session's processes end when it stops: carry on from the last finished epoch
+        # with the same weights, optimiser, schedule and random streams.
+        r = torch.load(resume_path, weights_only=False)
+        same = lambda a: {k: v for k, v in a.items() if k not in ("resume", "threads", "device")}
+        if same(r["args"]) != same(vars(args)):
+            raise SystemExit(f"{resume_path} was written with other arguments: {r['args']}")
+        net.load_state_dict(r["net"])
+        opt.load_state_dict(r["opt"])
+        sched.load_state_dict(r["sched"])
+        rng.bit_generator.state = r["rng"]
+        torch.set_rng_state(r["torch_rng"])
+        random.setstate(r["random"])
+        best, best_state, history, start_epoch = r["best"], r["best_state"], r["history"], r["epoch"]
+        print(f"resumed after epoch {start_epoch} from {resume_path}", flush=True)
+    for epoch in range(start_epoch, args.epochs):
         t = time.time()
         anchors, targets = draw(keys[0], berries, xyz, rng, args.images_per_epoch, K)
         order = rng.permutation(len(anchors))
@@ -316,6 +334,11 @@ def main():
               f"capture 0.6/1.2 cm {val['capture_0.6cm']:.2f}/{val['capture_1.2cm']:.2f}, {time.time() - t:.0f} s", flush=True)
         os.makedirs(args.out, exist_ok=True)
         torch.save({"state": best_state, "history": history, "args": vars(args)}, os.path.join(args.out, "checkpoint.pt"))
+        resume = {"net": net.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
+                  "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "random": random.getstate(),
+                  "best": best, "best_state": best_state, "history": history, "epoch": epoch + 1, "args": vars(args)}
+        torch.save(resume, resume_path + ".tmp")
+        os.replace(resume_path + ".tmp", resume_path)  # never a half-written checkpoint
     net = net.cpu()
     net.load_state_dict(best_state)
     net.eval()
