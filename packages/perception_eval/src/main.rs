@@ -59,6 +59,9 @@ struct Models {
     /// the fixed look only (`sim::look`).
     #[arg(long, default_value = "models/detector/strawberry_rgbd_fixed.onnx")]
     reference_model: Option<PathBuf>,
+    /// What the tables call the third model (name it when `--reference-model` is another).
+    #[arg(long, default_value = "RGB-D fixed look")]
+    reference_name: String,
     #[arg(long, default_value = "models/widest_region/widest_region.onnx")]
     regressor: PathBuf,
 }
@@ -439,7 +442,7 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
         detect_all("RGB-D", &models.rgbd_model, &scenes)?,
     ];
     if let Some(path) = models.reference_model.as_ref().filter(|p| p.exists()) {
-        detected.push(detect_all("RGB-D fixed look", path, &scenes)?);
+        detected.push(detect_all(&models.reference_name, path, &scenes)?);
     }
     let mut regressor =
         Regressor::load(&models.regressor).context("the widest-region regressor")?;
@@ -514,7 +517,8 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
     );
     if let Some(m) = maps.get(2) {
         println!(
-            "  RGB-D fixed look only (previous)  {:.3} {}  0.92   | {:.3}",
+            "  {:<32} {:.3} {}  0.92   | {:.3}",
+            models.reference_name,
             m.0,
             ci(map_ci[2]),
             m.1
@@ -599,12 +603,12 @@ fn tables(models: &Models, s: &Scenes, out: &PathBuf) -> anyhow::Result<()> {
         ));
     }
     let names = [
-        "RGB + ContourMax",
-        "RGB + regressor",
-        "RGB-D + ContourMax",
-        "RGB-D + regressor",
-        "RGB-D fixed look + ContourMax",
-        "RGB-D fixed look + regressor",
+        "RGB + ContourMax".to_string(),
+        "RGB + regressor".into(),
+        "RGB-D + ContourMax".into(),
+        "RGB-D + regressor".into(),
+        format!("{} + ContourMax", models.reference_name),
+        format!("{} + regressor", models.reference_name),
     ];
     let thesis_64 = [
         thesis_64[0],
@@ -713,7 +717,7 @@ fn bench(
     let reference = models.reference_model.clone().filter(|p| p.exists());
     let mut list = vec![("RGB", &models.rgb_model), ("RGB-D", &models.rgbd_model)];
     if let Some(p) = reference.as_ref() {
-        list.push(("RGB-D fixed look", p));
+        list.push((models.reference_name.as_str(), p));
     }
     for (name, path) in list {
         let mut detector = Detector::load(
@@ -923,7 +927,7 @@ fn false_detections(
     let mut named: Vec<(&str, &PathBuf)> =
         vec![("RGB", &models.rgb_model), ("RGB-D", &models.rgbd_model)];
     if let Some(d) = &models.reference_model {
-        named.push(("RGB-D fixed look", d));
+        named.push((models.reference_name.as_str(), d));
     }
     let mut summary = serde_json::Map::new();
     println!(
