@@ -27,6 +27,9 @@ pub struct Params {
     /// GBS moves only when its best displacement beats staying by this predicted margin
     /// (-1: always move, as the thesis).
     pub gbs_min_gain: f64,
+    /// Half range of GBS's in-plane grid along both optical axes, metres (thesis: ±3.2 ×
+    /// ±3.9 cm; the default is where the accuracy model's data lie).
+    pub gbs_half_range: f64,
     /// Uncertainty gates (0: off; a model without heads has none): GBS ranks and moves by
     /// the gain minus this many of the heads' standard deviations; NGVS steps only when the
     /// heads agree by this margin that the step gains.
@@ -62,10 +65,13 @@ impl Default for Params {
             gradient_threshold: n.threshold,
             max_iterations: n.max_iterations as i64,
             ngvs_selection: NgvsSelection::Own,
-            gbs_min_gain: GbsConfig::default().min_gain,
+            // The GBS grid and margin, 3D GBS, chosen on servo_eval's validation worlds
+            // (packages/servoing/docs/README.md): past ±0.6 cm the model extrapolates and
+            // every move it made went to the grid's edge.
+            gbs_min_gain: 0.05,
+            gbs_half_range: 0.006,
             gbs_confidence: GbsConfig::default().confidence,
             ngvs_confidence: n.confidence,
-            // Chosen on servo_eval's validation worlds (models/accuracy/MODEL_CARD.md).
             gbs_distance_steps: 5,
             gbs_half_distance: 0.015,
             settle_time: 0.3,
@@ -86,6 +92,7 @@ impl NodeParams for Params {
             ("observe_timeout", self.observe_timeout),
             ("speed_fraction", self.speed_fraction),
             ("move_timeout", self.move_timeout),
+            ("gbs_half_range", self.gbs_half_range),
         ] {
             if !(v > 0.0 && v.is_finite()) {
                 return Err(format!("{name} must be a finite number > 0, got {v}"));
@@ -118,6 +125,8 @@ impl NodeParams for Params {
 impl Params {
     pub fn gbs_config(&self) -> GbsConfig {
         GbsConfig {
+            half_x: self.gbs_half_range,
+            half_y: self.gbs_half_range,
             min_gain: self.gbs_min_gain,
             confidence: self.gbs_confidence,
             nz: self.gbs_distance_steps.max(1) as usize,
@@ -160,6 +169,32 @@ impl Params {
             confidence: self.ngvs_confidence,
             distance,
             ..NgvsConfig::default()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_gbs_grid_half_range_reaches_the_grid_and_a_bad_one_is_refused_by_name() {
+        let p = Params {
+            gbs_half_range: 0.009,
+            ..Params::default()
+        };
+        let g = p.gbs_config();
+        assert_eq!((g.half_x, g.half_y), (0.009, 0.009));
+        let corners = g.grid();
+        assert!(corners.iter().all(|d| d[0].abs() <= 0.009 + 1e-12));
+        for bad in [0.0, -0.01, f64::NAN, f64::INFINITY] {
+            let err = Params {
+                gbs_half_range: bad,
+                ..Params::default()
+            }
+            .validate()
+            .unwrap_err();
+            assert!(err.contains("gbs_half_range"), "{err}");
         }
     }
 }

@@ -614,7 +614,7 @@ fn refine(method: u8, params: Params) -> (Vec<Vec<f64>>, BerryInspection) {
 }
 
 /// The refinement parameters are read at each goal: the uncertainty gates, the NGVS end-pose
-/// rule and the 3D GBS grid each change what the next goal does.
+/// rule and the GBS grid (in the plane and along the axis) each change what the next goal does.
 #[test]
 fn refinement_parameters_change_the_next_goal() {
     let gbs = Inspect_Goal::METHOD_GBS;
@@ -650,6 +650,13 @@ fn refinement_parameters_change_the_next_goal() {
             "gbs_half_distance",
             Params {
                 gbs_half_distance: 0.05,
+                ..moving.clone()
+            },
+        ),
+        (
+            "gbs_half_range",
+            Params {
+                gbs_half_range: 0.03,
                 ..moving.clone()
             },
         ),
